@@ -1,0 +1,5 @@
+import sys
+
+from mavid.cli import main
+
+sys.exit(main())

@@ -1,0 +1,1 @@
+"""Benchmarks: each module here is a `mavid bench NAME` with HELP, add_arguments, run."""

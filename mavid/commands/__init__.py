@@ -1,0 +1,1 @@
+"""Thin CLI modules: HELP, add_arguments(parser), run(args) -> exit code."""

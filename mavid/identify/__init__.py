@@ -1,0 +1,50 @@
+"""Identification of W(s) = k e^(-delay s)/(T^2 s^2 + 2 T zeta s + 1) + bias from (t, u, y).
+
+    res = identify(t, u, y)                      # robust default (SVF -> SRIVC, delay search)
+    res = identify(t, u, y, method="paper")      # the paper's derivative least squares, k = 1
+    res = identify(t, u, y, method="oe")         # reference output-error fit (slow)
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from mavid.identify import oe, paper, robust
+from mavid.identify.checks import as_signals, interval_indices, require_excitation
+from mavid.identify.result import Identification, nrmse_fit
+from mavid.identify.srivc import Problem
+
+METHODS = ("default", "paper", "oe")
+
+__all__ = ["METHODS", "Identification", "identify", "nrmse_fit"]
+
+
+def identify(t, u, y, method: str = "default", t0: float | None = None, t1: float | None = None,
+             *, delay: float | None = None, max_delay: float | None = None,
+             window: int = paper.DEFAULT_WINDOW, name: str = "data") -> Identification:
+    """Identify one channel from uniformly sampled time t [s], input u and response y.
+
+    t0/t1 [s] bound the analysis interval (the paper method picks its transient itself when
+    both are None). delay [s]: fix the delay instead of estimating it (default/oe);
+    max_delay [s]: delay search limit (default min(0.5 s, 20 % of the interval)).
+    window: the paper method's moving-average length in samples. name: used in error messages.
+    Raises DataError / IdentificationError with the reason when the data cannot give a model.
+    """
+    if method not in METHODS:
+        raise ValueError(f"unknown method {method!r}; choose one of {', '.join(METHODS)}")
+    t, u, y, dt = as_signals(t, u, y, name)
+    sl = interval_indices(t, t0, t1, name)
+    require_excitation(u[sl], name)
+    if method == "paper":
+        return paper.fit(t, u, y, dt, None if t0 is None and t1 is None else sl, name, window)
+    # Work on deviations from the interval means: large trims (altitude in m above sea level)
+    # would otherwise swamp the bias column's conditioning.
+    y0, u0 = float(np.mean(y[sl])), float(np.mean(u[sl]))
+    prob = Problem(u - u0, y - y0, sl.start, sl.stop - sl.start, dt)
+    mod = robust if method == "default" else oe
+    res = mod.fit(prob, t, name, delay=delay, max_delay=max_delay)
+    res.bias += y0 - res.k * u0
+    res.y = res.y + y0
+    res.y_model = res.y_model + y0
+    res.u = res.u + u0
+    return res

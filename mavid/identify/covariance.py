@@ -1,0 +1,74 @@
+"""Parameter uncertainty from the output-error sensitivity of the re-simulated model."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+
+import numpy as np
+
+Z95 = 1.959963984540054
+
+
+def correlation_inflation(r: np.ndarray, max_lag: int = 200) -> float:
+    """Variance inflation 1 + 2 sum(rho_k) of coloured residuals (>= 1; 1 for white noise).
+
+    Sums the autocorrelation up to its first non-positive lag (a Geyer-style truncation), so
+    intervals stay honest when the disturbance is not white.
+    """
+    r = r - np.mean(r)
+    n = r.size
+    var = float(r @ r)
+    if var == 0 or n < 4:
+        return 1.0
+    f = np.fft.rfft(r, 2 * n)
+    acf = np.fft.irfft(f * np.conj(f))[: min(max_lag, n - 1) + 1] / var
+    total = 0.0
+    for rho in acf[1:]:
+        if rho <= 0:
+            break
+        total += rho
+    return max(1.0, 1.0 + 2.0 * total)
+
+
+def jacobian(fun: Callable[[np.ndarray], np.ndarray], x: np.ndarray,
+             lower: np.ndarray | None = None) -> np.ndarray:
+    """Finite-difference Jacobian of fun at x (central, one-sided at a lower bound)."""
+    y0 = fun(x)
+    J = np.empty((y0.size, x.size))
+    for i in range(x.size):
+        h = 1e-6 * max(abs(x[i]), 1e-3)
+        xp, xm = x.copy(), x.copy()
+        xp[i] += h
+        if lower is not None and x[i] - h < lower[i]:
+            J[:, i] = (fun(xp) - y0) / h
+        else:
+            xm[i] -= h
+            J[:, i] = (fun(xp) - fun(xm)) / (2 * h)
+    return J
+
+
+def covariance(J: np.ndarray, residual: np.ndarray, inflate: bool = True) -> np.ndarray:
+    """sigma^2 (J^T J)^-1 with sigma^2 from the residuals (NaN where not determined)."""
+    n, p = J.shape
+    dof = max(n - p, 1)
+    s2 = float(residual @ residual) / dof
+    if inflate:
+        s2 *= correlation_inflation(residual)
+    scale = np.sqrt(np.sum(J * J, axis=0))
+    if np.any(scale == 0):
+        return np.full((p, p), math.nan)
+    Js = J / scale
+    try:
+        inv = np.linalg.inv(Js.T @ Js)
+    except np.linalg.LinAlgError:
+        return np.full((p, p), math.nan)
+    return s2 * inv / np.outer(scale, scale)
+
+
+def interval(value: float, var: float) -> tuple[float, float]:
+    """95 % normal interval value +- 1.96 sigma."""
+    if not (math.isfinite(var) and var >= 0):
+        return (math.nan, math.nan)
+    s = math.sqrt(var)
+    return (value - Z95 * s, value + Z95 * s)

@@ -1,0 +1,61 @@
+"""Turn estimated parameters into an Identification: re-simulation, fit %, intervals, warnings."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from mavid.identify.covariance import interval
+from mavid.identify.result import MIN_FIT_PERCENT, NAN_CI, Identification, nrmse_fit
+from mavid.identify.srivc import Problem, simulate_window
+
+# Output-error parameter vector used by the OE fit and the re-simulation.
+OE_NAMES = ("T", "zeta", "k", "bias", "delay", "e0", "e1")
+
+
+def oe_output(prob: Problem, x: np.ndarray) -> np.ndarray:
+    """Model output for x = [T, zeta, k, bias, delay, y(0) - bias, dy/dt(0)] on the interval."""
+    T, zeta, k, b, d, e0, e1 = x
+    return simulate_window(prob, T, zeta, k, d, b, (e0, e1))
+
+
+def build(prob: Problem, t: np.ndarray, x: np.ndarray, var: dict[str, float], method: str,
+          delay_free: bool, extra_warnings: list[str] | None = None) -> Identification:
+    """Identification for OE parameters x with variances var[T|zeta|k|delay]."""
+    T, zeta, k, b, d = (float(v) for v in x[:5])
+    yhat = oe_output(prob, x)
+    r = prob.y - yhat
+    res = Identification(
+        T=T, zeta=zeta, k=k, delay=d, bias=b,
+        T_ci=interval(T, var["T"]), zeta_ci=interval(zeta, var["zeta"]),
+        k_ci=interval(k, var["k"]),
+        delay_ci=interval(d, var["delay"]) if delay_free else (d, d),
+        fit_percent=nrmse_fit(prob.y, yhat),
+        residual_rms=float(np.sqrt(np.mean(r * r))),
+        n_samples=prob.n, method=method,
+        t_start=float(t[prob.start]), t_end=float(t[prob.start + prob.n - 1]),
+        t=t[prob.start : prob.start + prob.n], y=prob.y, y_model=yhat, u=prob.u,
+    )
+    for w in extra_warnings or []:
+        res.warn(w)
+    quality_warnings(res)
+    return res
+
+
+def quality_warnings(res: Identification) -> None:
+    """The checks every method's result gets: negative damping, wide intervals, low fit."""
+    if res.zeta < 0:
+        res.warn(f"negative damping ratio zeta={res.zeta:.3g}: the identified model is unstable")
+    for name, val, ci in (("T", res.T, res.T_ci), ("zeta", res.zeta, res.zeta_ci),
+                          ("k", res.k, res.k_ci)):
+        if ci is NAN_CI or not all(math.isfinite(c) for c in ci):
+            res.warn(f"{name}: confidence interval could not be computed (ill-conditioned)")
+        elif ci[1] - ci[0] > abs(val):
+            res.warn(f"{name}: 95 % interval [{ci[0]:.3g}, {ci[1]:.3g}] is wider than the "
+                     f"estimate {val:.3g}")
+    if not math.isfinite(res.fit_percent):
+        res.warn("fit % undefined: the response is constant")
+    elif res.fit_percent < MIN_FIT_PERCENT:
+        res.warn(f"fit {res.fit_percent:.1f} % is below {MIN_FIT_PERCENT:.0f} %: the second-order "
+                 "model explains the response poorly")

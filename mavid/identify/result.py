@@ -1,0 +1,95 @@
+"""The result of an identification: parameters, 95 % intervals, fit quality, warnings."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from mavid.model import SecondOrder
+
+Interval = tuple[float, float]
+NAN_CI: Interval = (math.nan, math.nan)
+
+# Below this NRMSE fit the model explains too little of the response to be trusted.
+MIN_FIT_PERCENT = 60.0
+
+
+@dataclass
+class Identification:
+    """T [s], zeta [-], k [output/input], delay [s], bias [output units] with 95 % CIs.
+
+    fit_percent is MATLAB compare's NRMSE fit 100 (1 - |y - y_hat| / |y - mean(y)|) of the
+    re-simulated model over the analysis interval [t_start, t_end] (s); residual_rms is in output
+    units. `trustworthy` is False when any warning says the numbers should not be relied on.
+    """
+
+    T: float
+    zeta: float
+    k: float
+    delay: float
+    bias: float
+    T_ci: Interval
+    zeta_ci: Interval
+    k_ci: Interval
+    delay_ci: Interval
+    fit_percent: float
+    residual_rms: float
+    n_samples: int
+    method: str
+    t_start: float
+    t_end: float
+    warnings: list[str] = field(default_factory=list)
+    trustworthy: bool = True
+    # Not serialised: the model response over the interval, for plots.
+    t: np.ndarray | None = field(default=None, repr=False)
+    y: np.ndarray | None = field(default=None, repr=False)
+    y_model: np.ndarray | None = field(default=None, repr=False)
+    u: np.ndarray | None = field(default=None, repr=False)
+
+    @property
+    def model(self) -> SecondOrder:
+        return SecondOrder(self.T, max(self.zeta, 0.0), self.k, max(self.delay, 0.0), self.bias)
+
+    def warn(self, message: str, untrustworthy: bool = True) -> None:
+        self.warnings.append(message)
+        if untrustworthy:
+            self.trustworthy = False
+
+    def to_dict(self) -> dict:
+        """JSON-ready dictionary (NaN becomes None)."""
+
+        def f(x: float) -> float | None:
+            return None if x is None or not math.isfinite(x) else float(x)
+
+        def ci(c: Interval) -> list[float | None]:
+            return [f(c[0]), f(c[1])]
+
+        return {
+            "method": self.method,
+            "T": f(self.T),
+            "zeta": f(self.zeta),
+            "k": f(self.k),
+            "delay": f(self.delay),
+            "bias": f(self.bias),
+            "fit_percent": f(self.fit_percent),
+            "residual_rms": f(self.residual_rms),
+            "T_ci": ci(self.T_ci),
+            "zeta_ci": ci(self.zeta_ci),
+            "k_ci": ci(self.k_ci),
+            "delay_ci": ci(self.delay_ci),
+            "n_samples": int(self.n_samples),
+            "t_start": f(self.t_start),
+            "t_end": f(self.t_end),
+            "trustworthy": bool(self.trustworthy),
+            "warnings": list(self.warnings),
+        }
+
+
+def nrmse_fit(y: np.ndarray, y_hat: np.ndarray) -> float:
+    """MATLAB compare's fit in %: 100 (1 - ||y - y_hat|| / ||y - mean(y)||)."""
+    den = float(np.linalg.norm(y - np.mean(y)))
+    if den == 0.0:
+        return math.nan
+    return 100.0 * (1.0 - float(np.linalg.norm(y - y_hat)) / den)

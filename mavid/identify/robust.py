@@ -1,0 +1,71 @@
+"""method="default": SVF least squares -> SRIVC with joint delay estimation.
+
+The delay is kept only when the data support it: if it is within max(1.96, sqrt(ln N))
+standard errors of zero the model is refitted with no delay (fewer free parameters, lower
+variance of T and zeta), and the reported delay_ci is still the free fit's interval so the
+uncertainty stays visible.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from mavid.errors import IdentificationError
+from mavid.identify.covariance import Z95
+from mavid.identify.outcome import build
+from mavid.identify.result import Identification
+from mavid.identify.srivc import Fit, Problem, initial_fit, oe_params, srivc
+
+
+def default_max_delay(prob: Problem, max_delay: float | None) -> float:
+    """Delay search limit [s]: min(0.5 s, 20 % of the interval) unless given."""
+    return max_delay if max_delay is not None else min(0.5, 0.2 * prob.n * prob.dt)
+
+
+def _variances(f: Fit) -> dict[str, float]:
+    """Variances of T, zeta, k, delay by the delta method on the SRIVC covariance."""
+    c = f.covariance()
+    p1, p2 = f.theta[0], f.theta[1]
+    if c is None or not p1 > 0:
+        return {"T": math.nan, "zeta": math.nan, "k": math.nan, "delay": math.nan}
+    T = math.sqrt(p1)
+    gz = np.array([-p2 / (4 * p1**1.5), 1 / (2 * T)])
+    return {"T": c[0, 0] / (4 * p1), "zeta": float(gz @ c[:2, :2] @ gz), "k": c[2, 2],
+            "delay": c[6, 6]}
+
+
+def fit(prob: Problem, t: np.ndarray, name: str, delay: float | None = None,
+        max_delay: float | None = None) -> Identification:
+    """Identify T, zeta, k, bias and (unless `delay` is given) the delay on one interval."""
+    free = delay is None
+    dmax = default_max_delay(prob, max_delay)
+    f = initial_fit(prob, dmax, free, 0.0 if free else float(delay))
+    if f is None:
+        raise IdentificationError(f"{name}: the filtered sums are singular for every filter "
+                                  "bandwidth (input and output carry no usable information)")
+    f = srivc(prob, f, free, dmax, max_step=2 * prob.dt)
+    warnings: list[str] = []
+    var = _variances(f)
+    delay_ci_var = var["delay"]
+    # BIC-like threshold (sqrt(ln N) sigma, at least 1.96): a spurious delay costs accuracy
+    # in T and zeta, a real one of a few samples still passes.
+    z_keep = max(Z95, math.sqrt(math.log(prob.n)))
+    if free and math.isfinite(var["delay"]) and abs(f.delay) <= z_keep * math.sqrt(var["delay"]):
+        # The delay is not distinguishable from zero: fix it there.
+        g = srivc(prob, Fit(f.theta.copy(), f.rss, 0.0), False, dmax, 0.0)
+        if g.converged and g.theta[0] > 0:
+            f, var = g, _variances(g)
+            var["delay"] = delay_ci_var
+    if free and dmax > 0 and f.delay >= dmax - prob.dt:
+        warnings.append(f"delay {f.delay:.3f} s is at the search limit {dmax:.3f} s")
+    if not f.converged:
+        warnings.append("SRIVC iterations did not converge")
+    p1 = f.theta[0]
+    if not p1 > 0:
+        raise IdentificationError(f"{name}: T^2 estimate {p1:.3g} <= 0 - no real time constant "
+                                  "(the response is not second-order-like or not excited)")
+    T, zeta, k, b, e0, e1 = oe_params(f.theta)
+    x = np.array([T, zeta, k, b, f.delay, e0, e1])
+    return build(prob, t, x, var, "default", free, warnings)

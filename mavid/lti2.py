@@ -1,0 +1,94 @@
+"""Closed-form tools for 2-state LTI systems: matrix exponential, exact ZOH/FOH discretisation,
+and state transfer functions run by scipy.signal.lfilter.
+
+Every estimator and the simulator go through these: a 2x2 closed form is ~20x cheaper than
+scipy.linalg.expm and exact to rounding (tests compare the two).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy import signal
+
+
+def expm2(A: np.ndarray, h: float) -> np.ndarray:
+    """e^(A h) for a real 2x2 A (Cayley-Hamilton with the eigenvalues' mean and spread)."""
+    a, b, c, d = A[0, 0] * h, A[0, 1] * h, A[1, 0] * h, A[1, 1] * h
+    s = 0.5 * (a + d)
+    q2 = 0.25 * (a - d) ** 2 + b * c  # ((eig1 - eig2)/2)^2
+    if q2 > 1e-12:  # real eigenvalues s +- q: e^s cosh q, e^s sinh(q)/q without overflow
+        q = math.sqrt(q2)
+        hi, lo = _exp(s + q), _exp(s - q)
+        ch, sh = 0.5 * (hi + lo), 0.5 * (hi - lo) / q
+    else:
+        es = _exp(s)
+        if q2 < -1e-12:
+            q = math.sqrt(-q2)
+            ch, sh = es * math.cos(q), es * math.sin(q) / q
+        else:  # near-repeated eigenvalues: series of cosh and sinh(q)/q in q^2
+            ch = es * (1.0 + q2 / 2 + q2 * q2 / 24)
+            sh = es * (1.0 + q2 / 6 + q2 * q2 / 120)
+    return np.array([[ch + sh * (a - s), sh * b], [sh * c, ch + sh * (d - s)]])
+
+
+def _exp(x: float) -> float:
+    """exp that saturates to inf (an unstable model's response just blows up, no exception)."""
+    return math.exp(x) if x < 709.0 else math.inf
+
+
+def inv2(A: np.ndarray) -> np.ndarray:
+    det = A[0, 0] * A[1, 1] - A[0, 1] * A[1, 0]
+    return np.array([[A[1, 1], -A[0, 1]], [-A[1, 0], A[0, 0]]]) / det
+
+
+def discretise(A: np.ndarray, B: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(Phi, Gamma, Gamma_ramp) over a step h [s] for an invertible A.
+
+    Gamma: response to an input held at 1; Gamma_ramp: to an input ramping 0 -> 1 over h.
+    """
+    phi = expm2(A, h)
+    if h == 0:
+        return phi, np.zeros(2), np.zeros(2)
+    Ah = A * h
+    if np.max(np.sum(np.abs(Ah), axis=1)) < 0.5:
+        # Small steps: the closed forms below cancel badly; sum the series instead.
+        # G = h sum (Ah)^n/(n+1)!, H = h sum (Ah)^n/(n+2)!
+        G = np.zeros((2, 2))
+        H = np.zeros((2, 2))
+        term = np.eye(2)  # (Ah)^n / n!
+        for n in range(18):
+            G += term / (n + 1)
+            H += term / ((n + 1) * (n + 2))
+            term = term @ Ah / (n + 1)
+        return phi, h * (G @ B), h * (H @ B)
+    Ai = inv2(A)
+    G = Ai @ (phi - np.eye(2))  # integral of e^(A s) ds over [0, h]
+    return phi, G @ B, Ai @ (G - h * np.eye(2)) @ B / h
+
+
+def state_tf(phi: np.ndarray, g: np.ndarray) -> tuple[list[np.ndarray], np.ndarray]:
+    """Per-state transfer functions of x[n+1] = phi x[n] + g v[n], x[0] = 0 (z^-1 form)."""
+    f11, f12, f21, f22 = phi[0, 0], phi[0, 1], phi[1, 0], phi[1, 1]
+    den = np.array([1.0, -(f11 + f22), f11 * f22 - f12 * f21])
+    b0 = np.array([0.0, g[0], f12 * g[1] - f22 * g[0]])
+    b1 = np.array([0.0, g[1], f21 * g[0] - f11 * g[1]])
+    return [b0, b1], den
+
+
+def run(phi: np.ndarray, g: np.ndarray, v: np.ndarray, state: int | None = None) -> np.ndarray:
+    """States (N, 2) of x[n+1] = phi x[n] + g v[n], x[0] = 0; or one state's column."""
+    nums, den = state_tf(phi, g)
+    if state is not None:
+        return signal.lfilter(nums[state], den, v)
+    return np.column_stack([signal.lfilter(b, den, v) for b in nums])
+
+
+def free(phi: np.ndarray, x0: np.ndarray, n: int, state: int | None = None) -> np.ndarray:
+    """Free response x[n] = phi^n x0 for n = 0..N-1."""
+    delta = np.zeros(n)
+    delta[0] = 1.0
+    x = run(phi, phi @ x0, delta, state)
+    x[0] = x0 if state is None else x0[state]
+    return x

@@ -1,0 +1,20 @@
+"""Shared fixtures: the read-only reference logs beside the checkout, headless plotting."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+
+os.environ.setdefault("MPLBACKEND", "Agg")
+
+REFDATA = Path(__file__).resolve().parents[2] / "shared" / "refdata" / "logs"
+
+
+@pytest.fixture(scope="session")
+def refdata() -> Path:
+    """../shared/refdata/logs (CI lays shared/ beside the checkout); skip when absent."""
+    if not REFDATA.is_dir():
+        pytest.skip(f"reference logs not found at {REFDATA}")
+    return REFDATA
