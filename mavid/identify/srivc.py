@@ -199,8 +199,7 @@ def initial_fit(prob: Problem, dmax: float, free_delay: bool, delay: float = 0.0
         f = prob.ls(pf, d0)
         if f is None or not f.theta[0] > 0:
             continue
-        with np.errstate(all="ignore"):  # an unstable candidate may overflow: it just loses
-            err = float(np.sum((prob.y - prob.model_output(f.theta, f.delay)) ** 2))
+        err = output_cost(prob, f)
         if math.isfinite(err) and (best is None or err < best[0]):
             best = (err, f, pf)
     if best is None:
@@ -209,7 +208,14 @@ def initial_fit(prob: Problem, dmax: float, free_delay: bool, delay: float = 0.0
     if not free_delay:
         return f
     g = delay_scan(prob, pf, int(round(dmax / dt)))
-    return g if g is not None and g.theta[0] > 0 else f
+    if g is None:
+        return f
+    # The scan's filter starts early (its initial-state terms are not the plant's): refit at
+    # the chosen delay exactly before comparing output errors.
+    g = prob.ls(pf, g.delay)
+    if g is None or not g.theta[0] > 0 or output_cost(prob, g) > best[0]:
+        return f
+    return g
 
 
 def delay_scan(prob: Problem, pf: Prefilter, m_max: int) -> Fit | None:
@@ -244,10 +250,15 @@ def delay_scan(prob: Problem, pf: Prefilter, m_max: int) -> Fit | None:
         return None
     th = th[..., 0] / scale
     rss = float(target @ target) - np.einsum("ki,ki->k", th, b)
+    # Equation error alone can prefer an unstable model at a wrong delay on noisy data.
+    rss[~((th[:, 1] > 0) & (th[:, 2] > 0))] = np.inf
+    if not np.isfinite(rss).any():
+        return None
     j = int(np.argmin(rss))  # column j is delay j - 1 samples
     theta = th[j][[1, 2, 0, 3, 4, 5]]  # back to [p1, p2, k, bias, c0, c1]
     d = float(j - 1)
-    if 0 < j < rss.size - 1:  # parabolic interpolation between the whole-sample delays
+    if 0 < j < rss.size - 1 and np.isfinite(rss[j - 1 : j + 2]).all():
+        # parabolic interpolation between the whole-sample delays
         r0, r1, r2 = rss[j - 1], rss[j], rss[j + 1]
         den = r0 - 2 * r1 + r2
         if den > 0:
@@ -255,22 +266,45 @@ def delay_scan(prob: Problem, pf: Prefilter, m_max: int) -> Fit | None:
     return Fit(theta, float(rss[j]), max(d, -1.0) * prob.dt)
 
 
+def output_cost(prob: Problem, fit: Fit) -> float:
+    """Sum of squared output errors of the re-simulated model (inf when it blows up)."""
+    with np.errstate(all="ignore"):
+        e = prob.y - prob.model_output(fit.theta, fit.delay)
+        c = float(e @ e)
+    return c if math.isfinite(c) else math.inf
+
+
 def srivc(prob: Problem, start: Fit, free_delay: bool, dmax: float, max_step: float,
           max_iter: int = 40, tol: float = 1e-8) -> Fit:
-    """SRIVC iterations from `start` until theta and the delay settle. An iterate that loses a
-    real time constant (p1 <= 0) ends the iterations at the last good one (not converged)."""
+    """SRIVC iterations from `start` until theta and the delay settle.
+
+    SRIVC is not a descent method, so every iterate is re-simulated: the best output fit seen
+    is what is returned, and iterations stop (not converged) when an iterate loses a real time
+    constant or its output error grows well past the best (divergence, e.g. a delay walking
+    away on noisy data)."""
     cur = start
+    best, best_cost = start, output_cost(prob, start)
+    floor = 1e-20 * (float(prob.y @ prob.y) + 1.0)  # exact data: costs are rounding noise
     for it in range(1, max_iter + 1):
         nxt = prob.srivc_step(cur, free_delay, max_step, dmax)
         if nxt is None or not nxt.theta[0] > 0:
-            cur.converged = False
-            return cur
+            best.converged = False
+            return best
         nxt.iterations = it
+        cost = output_cost(prob, nxt)
+        if it > 1 and not cost <= 1.5 * best_cost + floor:
+            best.converged = False
+            return best
+        if it == 1:
+            best_cost = math.inf  # the least-squares start is only a start
         change = np.max(np.abs(nxt.theta[:3] - cur.theta[:3]) / (np.abs(cur.theta[:3]) + 1e-12))
         dchange = abs(nxt.delay - cur.delay) / prob.dt
         cur = nxt
+        if cost <= best_cost * (1 + 1e-9) + floor:
+            best, best_cost = cur, cost
         if change < tol and dchange < 1e-5:
-            return cur
+            cur.converged = True
+            return cur if cost <= best_cost * (1 + 1e-6) + floor else best
     # Rounding can keep the last digits moving; only a real wander counts as not converged.
     cur.converged = change < 1e-6 and dchange < 1e-3
-    return cur
+    return cur if cost <= best_cost * (1 + 1e-6) + floor else best
