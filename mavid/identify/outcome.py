@@ -47,10 +47,20 @@ def quality_warnings(res: Identification) -> None:
     """The checks every method's result gets: negative damping, wide intervals, low fit."""
     if res.zeta < 0:
         res.warn(f"negative damping ratio zeta={res.zeta:.3g}: the identified model is unstable")
+    dt = float(res.t[1] - res.t[0]) if res.t is not None and res.t.size > 1 else math.nan
+    if res.T < 2 * dt:
+        res.warn(f"T={res.T:.3g} s is shorter than two samples ({2 * dt:.3g} s): not "
+                 "resolvable at this sample rate")
+    if res.delay < -0.5 * dt:
+        res.warn(f"delay {res.delay:.3g} s is negative: the logged stick lags the response "
+                 "(timestamps skewed, or the input is sampled after the step)",
+                 untrustworthy=False)
     for name, val, ci in (("T", res.T, res.T_ci), ("zeta", res.zeta, res.zeta_ci),
                           ("k", res.k, res.k_ci)):
         if ci is NAN_CI or not all(math.isfinite(c) for c in ci):
             res.warn(f"{name}: confidence interval could not be computed (ill-conditioned)")
+        elif ci[1] - ci[0] <= 1e-9 * abs(val) and res.fit_percent < 99.9:
+            res.warn(f"{name}: 95 % interval is degenerate (zero width on inexact data)")
         elif ci[1] - ci[0] > abs(val):
             res.warn(f"{name}: 95 % interval [{ci[0]:.3g}, {ci[1]:.3g}] is wider than the "
                      f"estimate {val:.3g}")

@@ -1,0 +1,237 @@
+"""Identify every channel of a flight log that has stick excitation: logs -> channels ->
+estimator -> one report.
+
+Per channel, the estimator runs on each excitation segment (the MAX_SEGMENTS most excited ones,
+ranked by the stick's standard deviation). The reported result is the best segment's: the
+highest fit among trustworthy results, else the highest fit of any. `n_agree` counts the
+identified segments whose T is within AGREE_T_REL of the best T and whose zeta is within
+AGREE_ZETA_ABS of the best zeta (the best one included), a quick consistency check across
+manoeuvres. `t0`/`t1` replace the segments by one window.
+
+The report's dictionary has a `drop` entry (None here) that a payload-drop analysis can fill in
+later: `add_section(report, "drop", value)`.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from mavid.channels import Channel, available_channels, extract_channels, log_span
+from mavid.errors import ChannelError, MavidError
+from mavid.identify import Identification, identify
+from mavid.logs import FlightLog, load
+from mavid.segments import (
+    DEFAULT_MIN_LENGTH,
+    DEFAULT_THRESHOLD,
+    DEFAULT_WINDOW,
+    excitation,
+    rolling_std,
+)
+
+MAX_SEGMENTS = 8
+AGREE_T_REL = 0.3
+AGREE_ZETA_ABS = 0.3
+
+
+@dataclass
+class ChannelResult:
+    """Outcome for one channel: `result` (best segment) or `error` ('not identifiable: ...')."""
+
+    name: str
+    channel: Channel | None = None
+    result: Identification | None = None
+    error: str | None = None
+    segment_results: list[tuple[tuple[float, float], Identification | str]] = field(
+        default_factory=list)
+    n_segments: int = 0
+    n_identified: int = 0
+    n_agree: int = 0
+    warnings: list[str] = field(default_factory=list)
+
+    def to_dict(self) -> dict:
+        if self.result is None:
+            d: dict = {"name": self.name, "error": self.error or "not identifiable"}
+            if self.channel is not None:
+                d["source"] = self.channel.source
+            if self.warnings:
+                d["warnings"] = list(self.warnings)
+            return d
+        r = self.result.to_dict()
+        d = {"name": self.name}
+        d.update(r)
+        d["warnings"] = list(self.warnings) + list(r.get("warnings", []))
+        ch = self.channel
+        d["units"] = ch.units if ch is not None else {}
+        d["source"] = ch.source if ch is not None else ""
+        d["dt"] = ch.dt if ch is not None else None
+        d["segments"] = {"found": self.n_segments, "identified": self.n_identified,
+                         "agree": self.n_agree}
+        return d
+
+
+@dataclass
+class AnalysisReport:
+    """Everything `mavid analyze` shows, for one log."""
+
+    path: str
+    format: str
+    duration: float
+    log: FlightLog
+    channels: list[ChannelResult]
+    method: str = "default"
+    elapsed: dict[str, float] = field(default_factory=dict)
+    sections: dict[str, object] = field(default_factory=lambda: {"drop": None})
+
+    def to_dict(self) -> dict:
+        d = {
+            "file": self.path,
+            "format": self.format,
+            "duration": self.duration,
+            "sysid": self.log.sysid,
+            "vehicle_type": self.log.vehicle_type,
+            "method": self.method,
+            "parse": self.log.stats.summary(),
+            "parse_notes": list(self.log.stats.notes),
+            "warnings": list(self.log.warnings),
+            "channels": [c.to_dict() for c in self.channels],
+        }
+        d.update(self.sections)
+        return json_safe(d)
+
+
+def add_section(report: AnalysisReport, name: str, value: object) -> None:
+    """Attach an extra top-level entry (e.g. 'drop') to the report's dictionary."""
+    report.sections[name] = value
+
+
+def json_safe(obj):
+    """Replace NaN/inf floats by None and numpy scalars/arrays by Python values, recursively."""
+    if isinstance(obj, dict):
+        return {str(k): json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [json_safe(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return json_safe(obj.tolist())
+    if isinstance(obj, np.generic):
+        obj = obj.item()
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    return obj
+
+
+def log_duration(log: FlightLog) -> float:
+    """Span of the log's data [s]."""
+    lo, hi = log_span(log)
+    return hi - lo
+
+
+def analyze_log(path: str | Path, *, channels: list[str] | None = None, t0: float | None = None,
+                t1: float | None = None, sysid: int | None = None, method: str = "default",
+                progress: bool = False, log: FlightLog | None = None) -> AnalysisReport:
+    """Load (unless `log` is given), extract channels, identify each; never raises for a
+    channel that cannot be identified (its ChannelResult carries the reason)."""
+    tic = time.perf_counter()
+    log = log if log is not None else load(path, sysid=sysid, progress=progress)
+    t_load = time.perf_counter() - tic
+    names = list(channels) if channels else list(available_channels(log))
+    chans = extract_channels(log, names)
+    t_chan = time.perf_counter() - tic - t_load
+    results = [identify_channel(name, chans[name], t0=t0, t1=t1, method=method)
+               for name in names]
+    t_id = time.perf_counter() - tic - t_load - t_chan
+    return AnalysisReport(str(path), log.format, log_duration(log), log, results, method,
+                          {"load": t_load, "channels": t_chan, "identify": t_id})
+
+
+def identify_channel(name: str, ch: Channel | ChannelError, *, t0: float | None = None,
+                     t1: float | None = None, method: str = "default") -> ChannelResult:
+    """Identify one channel on its segments (or on [t0, t1]) and keep the best result."""
+    if isinstance(ch, ChannelError):
+        return ChannelResult(name, error=f"not identifiable: {ch}")
+    out = ChannelResult(name, channel=ch, warnings=list(ch.warnings))
+    if t0 is not None or t1 is not None:
+        lo = ch.t[0] if t0 is None else max(t0, ch.t[0])
+        hi = ch.t[-1] if t1 is None else min(t1, ch.t[-1])
+        if hi <= lo:
+            out.error = (f"not identifiable: the window {_fmt_window(t0, t1)} does not overlap "
+                         f"the channel's data ({ch.t[0]:.1f}-{ch.t[-1]:.1f} s)")
+            return out
+        segs = [(float(lo), float(hi))]
+    else:
+        segs = list(ch.segments)
+        if not segs:
+            out.error = f"not identifiable: {_no_excitation_reason(ch)}"
+            return out
+    yv = ch.y[ch.valid]
+    if yv.size and float(np.ptp(yv)) <= 1e-9 * max(1.0, float(np.abs(yv).max())):
+        resp = ch.source.split("; y: ")[-1]
+        out.error = f"not identifiable: the response ({resp}) is constant ({yv[0]:g} {ch.y_unit})"
+        return out
+    out.n_segments = len(segs)
+    ranked = sorted(segs, key=lambda s: -excitation(ch.t, ch.u, s))[:MAX_SEGMENTS]
+    if len(segs) > MAX_SEGMENTS:
+        out.warnings.append(f"identified the {MAX_SEGMENTS} most excited of {len(segs)} segments")
+    for seg in sorted(ranked):
+        t, u, y = ch.window(*seg)
+        try:
+            with np.errstate(all="ignore"):
+                res = identify(t, u, y, method=method)
+            out.segment_results.append((seg, res))
+        except MavidError as exc:
+            out.segment_results.append((seg, str(exc)))
+        except (ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
+            # numerical breakdown on odd real data: reported for this segment, not raised
+            out.segment_results.append((seg, f"estimator failed ({type(exc).__name__}: {exc})"))
+    ok = [r for _, r in out.segment_results
+          if isinstance(r, Identification) and math.isfinite(r.fit_percent)]
+    out.n_identified = len(ok)
+    if not ok:
+        errs = [r for _, r in out.segment_results if isinstance(r, str)]
+        why = errs[0] if errs else "no finite fit"
+        n = len(out.segment_results)
+        out.error = (f"not identifiable: the estimator failed on "
+                     f"{'the only segment' if n == 1 else f'all {n} segments'} ({why})")
+        return out
+    trusted = [r for r in ok if r.trustworthy]
+    best = max(trusted or ok, key=lambda r: r.fit_percent)
+    out.result = best
+    out.n_agree = sum(1 for r in ok if _agrees(r, best))
+    return out
+
+
+def _agrees(r: Identification, best: Identification) -> bool:
+    return (abs(r.T - best.T) <= AGREE_T_REL * abs(best.T)
+            and abs(r.zeta - best.zeta) <= AGREE_ZETA_ABS)
+
+
+def _fmt_window(t0: float | None, t1: float | None) -> str:
+    a = "start" if t0 is None else f"{t0:g} s"
+    b = "end" if t1 is None else f"{t1:g} s"
+    return f"{a}..{b}"
+
+
+def _no_excitation_reason(ch: Channel) -> str:
+    stick = ch.source.split(";")[0].removeprefix("u: ")
+    if ch.armed_fraction == 0.0:
+        n = max(round(DEFAULT_WINDOW / ch.dt), 2)
+        peak = float(np.max(rolling_std(ch.u, n)))
+        moved = ("no stick excitation either" if peak <= DEFAULT_THRESHOLD else
+                 f"the stick moves (rolling std up to {peak:.3f})")
+        return (f"the vehicle is disarmed throughout the {ch.duration:.0f} s of stick/response "
+                f"overlap; {moved} ({stick} spans {ch.u.min():+.2f}..{ch.u.max():+.2f})")
+    if not ch.valid.any():
+        return "stick and response never have valid data at the same time"
+    n = max(round(DEFAULT_WINDOW / ch.dt), 2)
+    peak = float(np.max(rolling_std(ch.u, n, ch.valid)[ch.valid]))
+    u = ch.u[ch.valid]
+    if peak <= DEFAULT_THRESHOLD:
+        return (f"no stick excitation: the stick ({stick}) spans {u.min():+.2f}..{u.max():+.2f} "
+                f"and its {DEFAULT_WINDOW:g} s rolling std peaks at {peak:.3f} "
+                f"(> {DEFAULT_THRESHOLD:g} needed)")
+    return (f"the stick ({stick}) moves (rolling std up to {peak:.3f}) but never for the "
+            f"{DEFAULT_MIN_LENGTH:g} s of valid data a segment needs")
