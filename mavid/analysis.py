@@ -86,6 +86,8 @@ class AnalysisReport:
     method: str = "default"
     elapsed: dict[str, float] = field(default_factory=dict)
     sections: dict[str, object] = field(default_factory=lambda: {"drop": None})
+    drop_analysis: object = None  # mavid.drop.DropAnalysis when a drop was found
+    channel_data: dict | None = None
 
     def to_dict(self) -> dict:
         d = {
@@ -132,9 +134,11 @@ def log_duration(log: FlightLog) -> float:
 
 def analyze_log(path: str | Path, *, channels: list[str] | None = None, t0: float | None = None,
                 t1: float | None = None, sysid: int | None = None, method: str = "default",
-                progress: bool = False, log: FlightLog | None = None) -> AnalysisReport:
-    """Load (unless `log` is given), extract channels, identify each; never raises for a
-    channel that cannot be identified (its ChannelResult carries the reason)."""
+                progress: bool = False, log: FlightLog | None = None,
+                drop: bool = True) -> AnalysisReport:
+    """Load (unless `log` is given), extract channels, identify each, and (drop=True) report
+    the payload drop; never raises for a channel that cannot be identified (its
+    ChannelResult carries the reason)."""
     tic = time.perf_counter()
     log = log if log is not None else load(path, sysid=sysid, progress=progress)
     t_load = time.perf_counter() - tic
@@ -144,8 +148,27 @@ def analyze_log(path: str | Path, *, channels: list[str] | None = None, t0: floa
     results = [identify_channel(name, chans[name], t0=t0, t1=t1, method=method)
                for name in names]
     t_id = time.perf_counter() - tic - t_load - t_chan
-    return AnalysisReport(str(path), log.format, log_duration(log), log, results, method,
-                          {"load": t_load, "channels": t_chan, "identify": t_id})
+    report = AnalysisReport(str(path), log.format, log_duration(log), log, results, method,
+                            {"load": t_load, "channels": t_chan, "identify": t_id})
+    if drop:
+        attach_drop(report, chans, method)
+    return report
+
+
+def attach_drop(report: AnalysisReport, chans: dict | None = None,
+                method: str = "default") -> None:
+    """Find the payload drop (log event, else detected) and add its pre/post report as the
+    'drop' section; the DropAnalysis itself (for plots) goes to report.drop_analysis."""
+    from mavid.drop import analyse_drop
+
+    tic = time.perf_counter()
+    if chans is None:
+        chans = extract_channels(report.log)
+    report.channel_data = chans
+    report.drop_analysis = analyse_drop(report.log, chans, method=method)
+    add_section(report, "drop", None if report.drop_analysis is None
+                else report.drop_analysis.to_dict())
+    report.elapsed["drop"] = time.perf_counter() - tic
 
 
 def identify_channel(name: str, ch: Channel | ChannelError, *, t0: float | None = None,

@@ -58,17 +58,10 @@ def sha256(path: str) -> str:
 
 
 def analyze_to_dict(path: str) -> dict:
-    """`mavid analyze --json` for one log, drop report included when mavid.drop exists."""
-    from mavid.analysis import add_section, analyze_log
+    """`mavid analyze --json` for one log (drop report included)."""
+    from mavid.analysis import analyze_log
 
-    report = analyze_log(path)
-    try:
-        from mavid import drop as drop_mod
-    except ImportError:  # the drop report is optional for batch rows
-        drop_mod = None
-    if drop_mod is not None and hasattr(drop_mod, "drop_report_for"):
-        add_section(report, "drop", drop_mod.drop_report_for(report))
-    return report.to_dict()
+    return analyze_log(path).to_dict()
 
 
 def _ci(d: dict, key: str) -> tuple[float | None, float | None]:

@@ -9,7 +9,8 @@
 Per sample: a critically damped state-variable filter F(s) = lam^2/(s + lam)^2 on y (first-order
 hold) and on u (zero-order hold), discretised exactly for the sample's own step (irregular
 steps and dropped samples are just longer steps), then exponentially forgotten sums of the
-regressor phi = [-s^2F y / lam^2, -sF y / lam, F u, 1] against F y: 10 + 4 + 2 numbers. The
+regressor phi = [-s^2F y / lam^2, -sF y / lam, F u(t - d), 1] against F y: 10 + 4 + 2 numbers
+(the delay d, when configured, enters to first order: F u - d sF u, no delay line). The
 estimate is a 4x4 elimination over those sums (mavid.identify.linsolve.solve_small), done when
 asked. This is the same filter/sums/solve structure as the batch default's first stage, and
 what firmware_module/ computes on board in float32 (see its README for the mirror).
@@ -39,7 +40,9 @@ class OnlineConfig:
     lower slows tracking); forgetting_time [s]: memory
     of the sums; excitation: stick std [stick units] below which sums are frozen;
     excitation_time [s]: window of that std; warmup [s]: filter start-up excluded (default
-    6/lam); min_info: minimum forgotten sample count before a claim."""
+    6/lam); min_info: minimum forgotten sample count before a claim; delay [s]: the stick's
+    transport delay (e.g. from a batch fit), applied without a delay line as the first-order
+    F u(t - d) = F u - d sF u (error ~ (d lam)^2 / 2 relative: keep d lam < 0.3)."""
 
     bandwidth: float = 3.0
     forgetting_time: float = 20.0
@@ -48,6 +51,7 @@ class OnlineConfig:
     warmup: float | None = None
     min_info: float = 200.0
     max_rel_ci: float = 0.5
+    delay: float = 0.0
 
     def __post_init__(self) -> None:
         if not (self.bandwidth > 0 and self.forgetting_time > 0 and self.excitation_time > 0):
@@ -92,9 +96,20 @@ def filter_coefficients(lam: float, h: float) -> tuple[float, ...]:
     a = lam * h
     E = math.exp(-a)
     phi = (E * (1 + a), E * h, -E * lam * a, E * (1 - a))
-    g0 = 1.0 - E * (1.0 + a)
+    if a < 0.5:
+        # The closed forms cancel for small a: g0 = sum (-1)^n (n-1) a^n / n!,
+        # r0 = sum (-1)^n (n-1) a^n / (n+1)!  (n >= 2), as the C core does.
+        g0 = r0 = 0.0
+        term = a * a / 2.0  # a^n / n!
+        for n in range(2, 16):
+            sgn = (n - 1) * (1.0 if n % 2 == 0 else -1.0)
+            g0 += sgn * term
+            r0 += sgn * term / (n + 1)
+            term *= a / (n + 1)
+    else:
+        g0 = 1.0 - E * (1.0 + a)
+        r0 = 1.0 - 2.0 / a + (2.0 / a + 1.0) * E
     g1 = lam * a * E
-    r0 = 1.0 - 2.0 / a + (2.0 / a + 1.0) * E if a > 1e-4 else a * a / 6.0
     r1 = g0 / h
     return (*phi, g0, g1, r0, r1)
 
@@ -169,7 +184,7 @@ class OnlineEstimator:
         lam = c.bandwidth
         yf0, yf1 = self.xy
         yf2 = lam * lam * (yd - yf0) - 2.0 * lam * yf1
-        phi = (-yf2 / (lam * lam), -yf1 / lam, self.xu[0], 1.0)
+        phi = (-yf2 / (lam * lam), -yf1 / lam, self.xu[0] - c.delay * self.xu[1], 1.0)
         lf = self._lam_f
         R, r = self.R, self.r
         idx = 0

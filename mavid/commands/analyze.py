@@ -56,17 +56,35 @@ def run(args: argparse.Namespace) -> int:
     progress = args.progress or (sys.stderr.isatty() and _size(args.log) > LARGE_LOG_BYTES)
     report = analyze_log(args.log, channels=args.channel, t0=args.t0, t1=args.t1,
                          sysid=args.sysid, method=args.method, progress=progress)
+    drop_plot = None
     if args.plot:
         from mavid.plots import save_analysis_plot
 
         save_analysis_plot(report, args.plot)
+        if report.drop_analysis is not None:
+            from mavid.drop_plots import save_drop_plot
+
+            p = Path(args.plot)
+            drop_plot = str(p.with_name(p.stem + "-drop" + p.suffix))
+            save_drop_plot(report.drop_analysis, report.channel_data, drop_plot)
     if args.html:
         Path(args.html).write_text(render_html(report), encoding="utf-8")
     if args.json:
         print(json.dumps(report.to_dict(), indent=2, allow_nan=False))
     else:
         print_table(report)
-        for what, path in (("plot", args.plot), ("HTML report", args.html)):
+        d = report.sections.get("drop")
+        if d is not None:
+            from mavid.console import console
+            from mavid.drop_render import drop_table, readings
+
+            console().print(drop_table(d))
+            for line in readings(d):
+                console().print("  " + line)
+        else:
+            print("payload drop: none in the log, none detected")
+        for what, path in (("plot", args.plot), ("drop plot", drop_plot),
+                           ("HTML report", args.html)):
             if path:
                 print(f"{what} written to {path}")
     return 0

@@ -1,0 +1,411 @@
+"""Payload drop: when it happened (from the log's events, else detected) and how each channel's
+dynamics changed, with the paper's physical reading.
+
+    report = drop_report(log, channels)     # dict for `mavid analyze --json` key "drop", or None
+    analysis = analyse_drop(log, channels)  # the same with the Identification objects (plots)
+
+Drop time: a release command in the log (MAVLink COMMAND_LONG/COMMAND_INT MAV_CMD_DO_GRIPPER
+with param2 = 0 (GRIPPER_ACTION_RELEASE), MAV_CMD_DO_SET_SERVO on the payload servo, their
+accepted COMMAND_ACK, a STATUSTEXT naming a release/drop; DataFlash CMD (mission item), EV
+GRIPPER_RELEASE; ULog vehicle_command). Without one, `mavid.detect` searches every channel for a
+change of dynamics. Times are seconds since the start of the log, like the channels' t.
+
+Per channel: T, zeta, k before and after (mavid.identify.identify on the excited data of each
+side, excluding GUARD s around the drop, or the detector's uncertainty interval), 95 % CIs,
+relative shifts, z-tests of the differences, and the reading of paper section 3.1: with the
+stiffness unchanged the inertia (or mass) ratio after/before is (T2/T1)^2, and with the damping
+unchanged zeta2/zeta1 = T1/T2; the payload's share 1 - (T2/T1)^2. A drop should make T fall and
+zeta rise.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from mavid.channels import Channel, log_span
+from mavid.detect import (
+    DEFAULT_THRESHOLD,
+    ChannelData,
+    Detection,
+    change_profile,
+    detect_change,
+    refine_change,
+)
+from mavid.errors import ChannelError, MavidError
+from mavid.identify import Identification, identify
+from mavid.identify.covariance import Z95
+from mavid.logs.flightlog import FlightLog, LogEvent
+from mavid.model import inertia_ratio, payload_fraction
+
+MAV_CMD_DO_SET_SERVO = 183
+MAV_CMD_DO_GRIPPER = 211
+GRIPPER_ACTION_RELEASE = 0
+EV_GRIPPER_RELEASE = 112  # ArduPilot AP_Logger LogEvent
+SERVO_FUNCTION_GRIPPER = 28  # ArduPilot SERVOn_FUNCTION
+MIN_SIDE_SEGMENT = 4.0  # s: shortest piece of an excitation segment used on one side
+GUARD = 1.0  # s excluded on each side of a logged drop (the transition)
+MIN_FIT_FOR_DETECTION = 50.0  # % whole-channel fit below which a channel is not scanned
+RELEASE_TEXT = re.compile(r"\b(payload|gripper|cargo)\b.*\b(releas|drop|open)|"
+                           r"\b(releas|drop)\w*\b.*\b(payload|cargo)\b", re.I)
+
+
+# =============================================================================================
+# drop time from the log
+# =============================================================================================
+@dataclass
+class DropEvent:
+    """A logged release: t [s since log start], what said so."""
+
+    t: float
+    text: str
+
+
+def log_t0(log: FlightLog) -> float:
+    """The log-clock time [s] that the channels' t = 0 stands for (mavid.channels' choice)."""
+    if log.format == "tlog":
+        return min(float(np.min(t.t_log)) for t in log.messages.values() if len(t))
+    if log.format == "text":
+        return 0.0
+    return log_span(log)[0]
+
+
+def _num(d: dict, *keys: str) -> float | None:
+    for k in keys:
+        if k in d:
+            try:
+                return float(d[k])
+            except (TypeError, ValueError):
+                return None
+    return None
+
+
+def _payload_servos(params: dict[str, float]) -> set[int]:
+    out = {int(v) for k, v in params.items() if k == "SIM_PLD_SERVO"}
+    out |= {int(m.group(1)) for k, v in params.items()
+            if (m := re.fullmatch(r"SERVO(\d+)_FUNCTION", k)) and v == SERVO_FUNCTION_GRIPPER}
+    return out
+
+
+def _command_id(ev: LogEvent) -> int | None:
+    cid = _num(ev.data, "command", "CId")
+    if cid is not None:
+        return int(cid)
+    if ev.text == "MAV_CMD_DO_GRIPPER":
+        return MAV_CMD_DO_GRIPPER
+    if ev.text == "MAV_CMD_DO_SET_SERVO":
+        return MAV_CMD_DO_SET_SERVO
+    return None
+
+
+def is_release(ev: LogEvent, servos: set[int]) -> str | None:
+    """Why `ev` is a payload release (a short description), or None."""
+    if ev.kind == "command":
+        cid = _command_id(ev)
+        if cid == MAV_CMD_DO_GRIPPER:
+            action = _num(ev.data, "param2", "Prm2")
+            if action is None or int(action) == GRIPPER_ACTION_RELEASE:
+                return "MAV_CMD_DO_GRIPPER release"
+        elif cid == MAV_CMD_DO_SET_SERVO:
+            servo = _num(ev.data, "param1", "Prm1")
+            if servo is not None and int(servo) in servos:
+                return f"MAV_CMD_DO_SET_SERVO on payload servo {int(servo)}"
+    elif ev.kind == "command_ack":
+        if _command_id(ev) == MAV_CMD_DO_GRIPPER and int(_num(ev.data, "result") or 0) == 0:
+            return "COMMAND_ACK of MAV_CMD_DO_GRIPPER (accepted)"
+    elif ev.kind == "event":
+        if int(_num(ev.data, "id") or -1) == EV_GRIPPER_RELEASE:
+            return "EV GRIPPER_RELEASE"
+    elif ev.kind == "statustext" and RELEASE_TEXT.search(ev.text or ""):
+        return f'STATUSTEXT "{ev.text}"'
+    return None
+
+
+def find_drop_event(log: FlightLog) -> DropEvent | None:
+    """The first release the log records (commands win over acks and texts at equal times)."""
+    servos = _payload_servos(log.params)
+    t0 = log_t0(log)
+    rank = {"command": 0, "command_ack": 1, "event": 1, "statustext": 2}
+    hits = []
+    for ev in log.events:
+        why = is_release(ev, servos)
+        if why is not None and math.isfinite(ev.t):
+            hits.append((ev.t - t0, rank.get(ev.kind, 3), why))
+    if not hits:
+        return None
+    t, _, why = min(hits)
+    return DropEvent(float(t), why)
+
+
+# =============================================================================================
+# pre/post comparison
+# =============================================================================================
+@dataclass
+class ChannelShift:
+    """One channel's pre/post identification (either may be an error message)."""
+
+    name: str
+    pre: Identification | str
+    post: Identification | str
+    units: dict[str, str] = field(default_factory=dict)
+
+    @property
+    def ok(self) -> bool:
+        return isinstance(self.pre, Identification) and isinstance(self.post, Identification)
+
+    def to_dict(self) -> dict:
+        d: dict = {"name": self.name, "units": self.units}
+        if not self.ok:
+            d["pre"] = _side(self.pre)
+            d["post"] = _side(self.post)
+            d["error"] = "; ".join(s for s in (self.pre, self.post) if isinstance(s, str))
+            d["significant"] = False
+            return d
+        d.update(compare(self.pre, self.post))
+        return d
+
+
+def _side(r: Identification | str) -> dict:
+    if isinstance(r, str):
+        return {"error": r}
+    keep = ("T", "zeta", "k", "delay", "T_ci", "zeta_ci", "k_ci", "fit_percent", "t_start",
+            "t_end", "n_samples", "trustworthy", "warnings")
+    d = r.to_dict()
+    return {k: d[k] for k in keep if k in d}
+
+
+def _sd(ci: tuple[float, float]) -> float:
+    lo, hi = ci
+    s = (hi - lo) / (2.0 * Z95)
+    return s if math.isfinite(s) and s > 0 else math.nan
+
+
+def _fin(x: float) -> float | None:
+    return float(x) if x is not None and math.isfinite(x) else None
+
+
+def compare(pre: Identification, post: Identification) -> dict:
+    """The JSON entry of one channel: pre/post, relative shifts, z-tests, physical reading."""
+    out: dict = {"pre": _side(pre), "post": _side(post)}
+    shift, absolute, z, overlap = {}, {}, {}, {}
+    for p in ("T", "zeta", "k"):
+        a, b = getattr(pre, p), getattr(post, p)
+        sa, sb = _sd(getattr(pre, p + "_ci")), _sd(getattr(post, p + "_ci"))
+        absolute[p] = _fin(b - a)
+        shift[p] = _fin((b - a) / a) if a != 0 else None
+        zz = (b - a) / math.hypot(sa, sb) if math.isfinite(sa) and math.isfinite(sb) else math.nan
+        z[p] = _fin(zz)
+        ca, cb = getattr(pre, p + "_ci"), getattr(post, p + "_ci")
+        overlap[p] = bool(max(ca[0], cb[0]) <= min(ca[1], cb[1])) if all(
+            math.isfinite(c) for c in (*ca, *cb)) else None
+    out["shift"] = shift
+    out["shift_abs"] = absolute
+    out["z"] = z
+    out["ci_overlap"] = overlap
+    sig = {p: z[p] is not None and abs(z[p]) > Z95 for p in ("T", "zeta", "k")}
+    out["significant_params"] = sig
+    out["trustworthy"] = bool(pre.trustworthy and post.trustworthy)
+    # an untrustworthy fit's interval says nothing: no claim of a shift from it
+    out["significant"] = bool((sig["T"] or sig["zeta"]) and out["trustworthy"])
+    out["physical"] = physical_reading(pre, post)
+    return out
+
+
+def physical_reading(pre: Identification, post: Identification) -> dict:
+    """Paper section 3.1 relations: inertia ratio, implied payload share, zeta consistency."""
+    T1, T2, z1, z2 = pre.T, post.T, pre.zeta, post.zeta
+    sT1, sT2 = _sd(pre.T_ci), _sd(post.T_ci)
+    sz1, sz2 = _sd(pre.zeta_ci), _sd(post.zeta_ci)
+    ratio = inertia_ratio(T1, T2)
+    # delta method: d ln r = 2 (d ln T2 - d ln T1)
+    s_ratio = ratio * 2.0 * math.hypot(sT1 / T1, sT2 / T2)
+    zr_obs = z2 / z1 if z1 > 0 else math.nan
+    s_obs = abs(zr_obs) * math.hypot(sz1 / z1, sz2 / z2) if z1 > 0 and z2 > 0 else math.nan
+    zr_pred = T1 / T2
+    s_pred = zr_pred * math.hypot(sT1 / T1, sT2 / T2)
+    s_diff = math.hypot(s_obs, s_pred)
+    consistent = (abs(zr_obs - zr_pred) <= Z95 * s_diff) if math.isfinite(s_diff) else None
+    t_falls, z_rises = T2 < T1, z2 > z1
+    frac = payload_fraction(T1, T2)
+    if t_falls and z_rises:
+        text = (f"T fell {100 * (1 - T2 / T1):.1f} % and zeta rose {100 * (z2 / z1 - 1):.1f} %, "
+                f"as the paper predicts for a drop: inertia after/before {ratio:.3f} "
+                f"({100 * frac:.1f} % left with the payload)")
+    else:
+        text = ("T " + ("fell" if t_falls else "rose") + ", zeta " +
+                ("rose" if z_rises else "fell") + ": not the paper's drop signature "
+                "(T falls, zeta rises)")
+    if consistent is not None:
+        text += ("; the zeta change is consistent with unchanged damping (zeta2/zeta1 = T1/T2)"
+                 if consistent else "; the zeta change differs from unchanged damping's T1/T2")
+    return {
+        "inertia_ratio": _fin(ratio),
+        "inertia_ratio_ci": [_fin(ratio - Z95 * s_ratio), _fin(ratio + Z95 * s_ratio)],
+        "payload_fraction": _fin(frac),
+        "payload_fraction_ci": [_fin(frac - Z95 * s_ratio), _fin(frac + Z95 * s_ratio)],
+        "zeta_ratio": _fin(zr_obs),
+        "zeta_ratio_predicted": _fin(zr_pred),
+        "zeta_consistent": consistent,
+        "k_ratio": _fin(post.k / pre.k) if pre.k != 0 else None,
+        "T_falls": bool(t_falls),
+        "zeta_rises": bool(z_rises),
+        "paper_directions": bool(t_falls and z_rises),
+        "reading": text,
+    }
+
+
+def _side_window(ch: Channel, lo: float, hi: float) -> tuple[float, float] | None:
+    """The span of the channel's excitation segments clipped to [lo, hi] (None if none)."""
+    segs = [(max(a, lo), min(b, hi)) for a, b in ch.segments
+            if min(b, hi) - max(a, lo) >= MIN_SIDE_SEGMENT]
+    if not segs:
+        return None
+    return segs[0][0], segs[-1][1]
+
+
+def identify_side(ch: Channel, lo: float, hi: float, side: str,
+                  method: str = "default") -> Identification | str:
+    """Batch estimate of one side of the drop, or the reason there is none."""
+    if hi - lo < 1.0:
+        return f"no data {side} the drop yet"
+    win = _side_window(ch, lo, hi)
+    if win is None:
+        return f"no stick excitation {side} the drop ({lo:.1f}-{hi:.1f} s)"
+    t, u, y = ch.window(*win)
+    if t.size < 20:
+        return f"too little valid data {side} the drop ({win[0]:.1f}-{win[1]:.1f} s)"
+    try:
+        return identify(t, u, y, method=method, name=f"{ch.name} {side} the drop")
+    except MavidError as exc:
+        return str(exc)
+
+
+@dataclass
+class DropAnalysis:
+    """Drop time t [s since log start], its source ('event' or 'detected'), the description,
+    the detector's outcome (when it ran) and every channel's shift."""
+
+    t: float
+    source: str
+    detail: str
+    excluded: tuple[float, float]
+    channels: list[ChannelShift]
+    detection: Detection | None = None
+
+    def to_dict(self) -> dict:
+        d: dict = {"t": self.t, "source": self.source, "detail": self.detail,
+                   "excluded": [self.excluded[0], self.excluded[1]],
+                   "channels": [c.to_dict() for c in self.channels]}
+        if self.detection is not None:
+            d["detection"] = self.detection.to_dict()
+        return d
+
+
+def shifts_at(channels: dict[str, Channel | ChannelError], lo: float, hi: float,
+              method: str = "default") -> list[ChannelShift]:
+    """Pre ([start, lo]) / post ([hi, end]) identification of every extracted channel."""
+    out = []
+    for name, ch in channels.items():
+        if not isinstance(ch, Channel):
+            continue
+        pre = identify_side(ch, float(ch.t[0]), lo, "before", method)
+        post = identify_side(ch, hi, float(ch.t[-1]), "after", method)
+        if isinstance(pre, str) and isinstance(post, str) and not ch.segments:
+            continue  # a channel nobody flew says nothing about the drop
+        out.append(ChannelShift(name, pre, post, ch.units))
+    return out
+
+
+def detect_drop(channels: dict[str, Channel | ChannelError],
+                threshold: float = DEFAULT_THRESHOLD) -> Detection:
+    """Offline change search over every channel that a single model fits (mavid.detect):
+    the joint likelihood-ratio scan finds it, refine_change places it; `Detection.t` is the
+    refined time and `interval` its uncertainty."""
+    profiles, data = [], []
+    for name, ch in channels.items():
+        if not isinstance(ch, Channel) or not ch.segments:
+            continue
+        w = np.zeros(ch.t.size, bool)
+        for a, b in ch.segments:
+            w |= (ch.t >= a) & (ch.t <= b)
+        w &= ch.valid
+        lo, hi = ch.segments[0][0], ch.segments[-1][1]
+        t, u, y = ch.window(lo, hi)
+        if t.size < 50:
+            continue
+        try:
+            r = identify(t, u, y, name=name)
+        except MavidError:
+            continue
+        if not (r.fit_percent >= MIN_FIT_FOR_DETECTION and r.T > 0):
+            continue
+        delay = max(r.delay, 0.0)
+        profiles.append(change_profile(ch.t, ch.u, ch.y, bandwidth=1.0 / r.T, delay=delay,
+                                       weights=w, name=name))
+        data.append(ChannelData(name, ch.t, ch.u, ch.y, w, ch.valid, r.T, delay))
+    det = detect_change(profiles, threshold)
+    if det.detected:
+        a, b = _plateau(det)
+        ref = refine_change(data, det.t, half_width=max(3.0, 0.5 * (b - a) + 1.0))
+        if ref is not None:
+            det.t_coarse = det.t
+            det.t, det.interval = ref[0], (ref[1], ref[2])
+        else:
+            det.interval = (a, b)
+    return det
+
+
+def analyse_drop(log: FlightLog | None, channels: dict[str, Channel | ChannelError], *,
+                 t_drop: float | None = None, threshold: float = DEFAULT_THRESHOLD,
+                 method: str = "default") -> DropAnalysis | None:
+    """The drop (logged, given as t_drop [s since log start], or detected) and its shifts;
+    None when the log records none and the detector finds none."""
+    ev = find_drop_event(log) if (log is not None and t_drop is None) else None
+    if t_drop is not None:
+        t, source, detail, det = t_drop, "event", "given drop time", None
+        excl = (t - GUARD, t + GUARD)
+    elif ev is not None:
+        t, source, detail, det = ev.t, "event", ev.text, None
+        excl = (t - GUARD, t + GUARD)
+    else:
+        det = detect_drop(channels, threshold)
+        if not det.detected:
+            return None
+        t, source = det.t, "detected"
+        a, b = det.interval
+        excl = (min(a, t - GUARD), max(b, t + GUARD))
+        detail = (f"change of dynamics detected (joint likelihood ratio {det.stat:.0f} > "
+                  f"{det.threshold:.0f}); the data place it between {a:.1f} and {b:.1f} s")
+    shifts = shifts_at(channels, excl[0], excl[1], method)
+    if source == "detected" and not any(c.ok and c.to_dict().get("significant")
+                                        for c in shifts):
+        # A change statistic alone is not a drop: without one channel whose trustworthy
+        # before/after fits differ significantly there is nothing to report (real logs with
+        # model mismatch can raise the statistic).
+        return None
+    return DropAnalysis(float(t), source, detail, (float(excl[0]), float(excl[1])), shifts, det)
+
+
+def _plateau(det: Detection) -> tuple[float, float]:
+    """The grid run within 1 % of the joint maximum (where the data cannot tell)."""
+    j = det.joint
+    if j.size == 0:
+        return det.t, det.t
+    near = j >= det.stat - 0.01 * det.stat
+    i = int(np.argmin(np.abs(det.t_grid - det.t)))
+    a = e = i
+    while a > 0 and near[a - 1]:
+        a -= 1
+    while e < j.size - 1 and near[e + 1]:
+        e += 1
+    return float(det.t_grid[a]), float(det.t_grid[e])
+
+
+def drop_report(log: FlightLog | None, channels: dict[str, Channel | ChannelError],
+                **kw) -> dict | None:
+    """JSON-ready drop report (see analyse_drop), None when there is no drop."""
+    a = analyse_drop(log, channels, **kw)
+    return None if a is None else a.to_dict()

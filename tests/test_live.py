@@ -1,0 +1,188 @@
+"""`mavid live` against the SITL in real time on loopback, and the live session's handling of
+losses, link outages and reboots with real MAVLink framing."""
+
+from __future__ import annotations
+
+import json
+import math
+import socket
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+from pymavlink.dialects.v20 import ardupilotmega as mav
+
+from mavid.live import LiveSession, tlog_record
+from mavid.logs import load
+from mavid.model import SecondOrder
+
+
+def free_udp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def write_scenario(folder, duration: float, drop_time: float, event: bool, seed: int = 0):
+    """Scripted sticks keep roll, pitch and throttle moving through the whole flight."""
+    rng = np.random.default_rng(seed)
+    rows = []
+    for axis in ("roll", "pitch", "throttle"):
+        t = 0.3
+        while t < duration:
+            rows.append((t, axis, rng.uniform(-0.3, 0.3)))
+            t += rng.uniform(0.8, 2.0)
+    rows.sort()
+    (folder / "prog.csv").write_text("t,channel,value\n" + "".join(
+        f"{t:.2f},{a},{v:.3f}\n" for t, a, v in rows))
+    sc = folder / "live.toml"
+    sc.write_text(f'name = "live-test"\nduration = {duration}\ndrop_time = {drop_time}\n'
+                  f"drop_event_in_log = {'true' if event else 'false'}\n"
+                  '[pilot]\nmode = "programme"\nprogramme = "prog.csv"\n')
+    return sc
+
+
+def run_live_against_sitl(tmp_path, event: bool, duration: float = 40.0, drop: float = 20.0,
+                          speedup: float = 4.0, extra: tuple[str, ...] = ()):
+    port = free_udp_port()
+    sc = write_scenario(tmp_path, duration, drop, event)
+    wall = duration / speedup
+    tlog = tmp_path / "live.tlog"
+    live = subprocess.Popen(
+        [sys.executable, "-m", "mavid", "live", f"udpin:127.0.0.1:{port}", "--json",
+         "--duration", f"{wall + 2.0:.1f}", "--tlog", str(tlog), *extra],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    time.sleep(1.0)  # listening before the vehicle starts
+    vehicle = subprocess.Popen(
+        [sys.executable, "-m", "sitl", "--realtime", "--scenario", str(sc), "--tcp", "0",
+         "--udp-out", f"127.0.0.1:{port}", "--speedup", str(speedup), "--duration",
+         str(duration), "--tlog", str(tmp_path / "truth.tlog")],
+        stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    try:
+        out, err = live.communicate(timeout=wall + 30)
+    finally:
+        vehicle.wait(timeout=30)
+    assert live.returncode == 0, err[-2000:]
+    lines = [json.loads(s) for s in out.splitlines() if s.strip()]
+    truth = json.loads((tmp_path / "truth.tlog.truth.json").read_text())
+    return lines, truth, tlog
+
+
+def test_live_reports_the_drop_of_a_realtime_sitl(tmp_path):
+    lines, truth, tlog = run_live_against_sitl(tmp_path, event=True)
+    updates = [x for x in lines if "event" not in x]
+    assert len(updates) > 20  # a few per second
+    tracked = {c["name"] for u in updates[-5:] for c in u["channels"] if c["state"] != "not "
+               "identifiable"}
+    assert {"roll", "pitch"} <= tracked
+    drops = [x for x in lines if x.get("event") == "drop"]
+    assert drops, "the drop was not reported when it happened"
+    assert drops[0]["drop"]["source"] == "event"
+    final = lines[-1]
+    assert final["event"] == "final"
+    rep = final["drop"]
+    assert abs(rep["t"] - truth["drop"]["time"]) < 0.3
+    by = {c["name"]: c for c in rep["channels"]}
+    for name in ("roll", "pitch"):
+        tc = truth["channels"][name]
+        for side, key in (("pre", "before"), ("post", "after")):
+            for p in ("T", "zeta"):
+                assert abs(by[name][side][p] / tc[key][p] - 1) < 0.08, (name, side, p)
+        assert by[name]["significant"]
+    # what was received is a readable tlog
+    log = load(tlog)
+    assert len(log.messages["ATTITUDE"]) > 100
+
+
+def _pack(m, seq: int) -> mav.MAVLink_message:
+    """Through real MAVLink 2 framing and back."""
+    enc = mav.MAVLink(None, srcSystem=1, srcComponent=1)
+    enc.seq = seq % 256
+    buf = m.pack(enc)
+    return mav.MAVLink(None).parse_char(buf)
+
+
+def _feed(session: LiveSession, t0: float, n: int, seed: int, model: SecondOrder,
+          dt: float = 0.02, keep: float = 1.0) -> int:
+    """n samples of roll: RC_CHANNELS (stick) + ATTITUDE (response) at boot time t0 + i dt."""
+    rng = np.random.default_rng(seed)
+    m = int(1.2 / dt)
+    u = np.repeat(rng.uniform(-0.3, 0.3, n // m + 1), m)[:n]
+    y = model.simulate(u, dt) + rng.normal(0, 2e-4, n)
+    sent = 0
+    for i in range(n):
+        if rng.random() > keep:
+            continue
+        tb = int(round((t0 + i * dt) * 1000))
+        rc = mav.MAVLink_rc_channels_message(tb, 8, int(1500 + 500 * u[i]), 1500, 1500, 1500,
+                                             *([0] * 14), 255)
+        att = mav.MAVLink_attitude_message(tb, float(y[i]), 0.0, 0.0, 0.0, 0.0, 0.0)
+        for msg in (rc, att):
+            session.handle(_pack(msg, sent))
+            sent += 1
+    return sent
+
+
+def _hb():
+    return _pack(mav.MAVLink_heartbeat_message(2, 3, 209, 0, 4, 3), 0)
+
+
+def test_session_survives_losses_outage_and_reboot():
+    s = LiveSession()
+    s.handle(_hb())
+    model = SecondOrder(0.25, 0.5, math.radians(25.0))
+    _feed(s, 10.0, 2000, 1, model, keep=0.7)  # 30 % packet loss
+    e = {r["name"]: r for r in s.rows()}["roll"]
+    assert e["state"] != "not identifiable"
+    # link silent for 20 s, then back (same boot): the estimator just continues
+    _feed(s, 70.0, 1500, 2, model)
+    e2 = {r["name"]: r for r in s.rows()}["roll"]
+    assert abs(e2["T"] - 0.25) / 0.25 < 0.1
+    assert s.n_reboots == 0
+    # reboot: the boot clock restarts near zero -> everything resets
+    notes = s.handle(_pack(mav.MAVLink_attitude_message(500, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0), 1))
+    assert "reboot" in notes and s.n_reboots == 1
+    assert s.channels == {} or all(st.n <= 1 for st in s.channels.values())
+    _feed(s, 1.0, 1500, 3, model)
+    assert {r["name"]: r for r in s.rows()}["roll"]["state"] != "not identifiable"
+
+
+def test_messages_from_other_systems_are_ignored_and_tlog_records_are_framed():
+    s = LiveSession()
+    s.handle(_hb())
+    other = mav.MAVLink(None, srcSystem=7, srcComponent=1)
+    buf = mav.MAVLink_attitude_message(1000, 0.5, 0.0, 0.0, 0.0, 0.0, 0.0).pack(other)
+    s.handle(mav.MAVLink(None).parse_char(buf))
+    assert s.channels == {}
+    msg = _hb()
+    rec = tlog_record(msg, now=1_700_000_000.25)
+    assert int.from_bytes(rec[:8], "big") == 1_700_000_000_250_000
+    assert rec[8:] == bytes(msg.get_msgbuf())
+
+
+def test_live_detects_a_silent_drop_of_a_realtime_sitl(tmp_path):
+    lines, truth, _ = run_live_against_sitl(tmp_path, event=False)
+    drops = [x for x in lines if x.get("event") == "drop"]
+    assert drops, "no drop detected"
+    assert drops[0]["drop"]["source"] == "detected"
+    rep = lines[-1]["drop"]
+    assert abs(rep["t"] - truth["drop"]["time"]) < 1.0
+    by = {c["name"]: c for c in rep["channels"]}
+    for name in ("roll", "pitch"):
+        tc = truth["channels"][name]
+        assert abs(by[name]["pre"]["T"] / tc["before"]["T"] - 1) < 0.08
+        assert abs(by[name]["post"]["T"] / tc["after"]["T"] - 1) < 0.08
+
+
+def test_live_through_mavsdk(tmp_path):
+    pytest.importorskip("mavsdk")
+    lines, truth, tlog = run_live_against_sitl(tmp_path, event=True, duration=28.0, drop=14.0,
+                                               extra=("--mavsdk",))
+    final = lines[-1]
+    assert final["event"] == "final" and final["messages"] > 1000
+    roll = {c["name"]: c for c in final["channels"]}["roll"]
+    assert roll["state"] != "not identifiable" and 0.15 < roll["T"] < 0.3
+    assert abs(final["drop"]["t"] - truth["drop"]["time"]) < 0.3
+    assert len(load(tlog).messages["RC_CHANNELS"]) > 100
