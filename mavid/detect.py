@@ -52,6 +52,7 @@ MIN_SIDE = 4.0
 GRID_STEP = 0.05
 #: Least fit [%] of a side model used to refine the change time.
 MIN_REFINE_FIT = 70.0
+SIDE = 120.0  # [s] of data each side of a change that refine_change fits
 
 
 @dataclass
@@ -288,7 +289,10 @@ def refine_change(data: list[ChannelData], t_hat: float, half_width: float = 3.0
     used = 0
     for d in data:
         fits = []
-        for side in (d.t < lo_w - 0.5, d.t > hi_w + 0.5):
+        # The nearest SIDE seconds on each side: enough for the pre/post models, and an
+        # hour-long log costs no more than a short one.
+        for side in ((d.t < lo_w - 0.5) & (d.t > lo_w - SIDE),
+                     (d.t > hi_w + 0.5) & (d.t < hi_w + SIDE)):
             m = side & d.weights.astype(bool)
             idx = np.flatnonzero(m)
             if idx.size < 100:

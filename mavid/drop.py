@@ -47,6 +47,7 @@ GRIPPER_ACTION_RELEASE = 0
 EV_GRIPPER_RELEASE = 112  # ArduPilot AP_Logger LogEvent
 SERVO_FUNCTION_GRIPPER = 28  # ArduPilot SERVOn_FUNCTION
 MIN_SIDE_SEGMENT = 4.0  # s: shortest piece of an excitation segment used on one side
+MAX_SIDE = 300.0  # [s] of data used on each side of a drop (nearest to it)
 GUARD = 1.0  # s excluded on each side of a logged drop (the transition)
 MIN_FIT_FOR_DETECTION = 50.0  # % whole-channel fit below which a channel is not scanned
 RELEASE_TEXT = re.compile(r"\b(payload|gripper|cargo)\b.*\b(releas|drop|open)|"
@@ -257,13 +258,21 @@ def physical_reading(pre: Identification, post: Identification) -> dict:
     }
 
 
-def _side_window(ch: Channel, lo: float, hi: float) -> tuple[float, float] | None:
-    """The span of the channel's excitation segments clipped to [lo, hi] (None if none)."""
+def _side_window(ch: Channel, lo: float, hi: float,
+                 near: str = "") -> tuple[float, float] | None:
+    """The span of the channel's excitation segments clipped to [lo, hi] (None if none),
+    at most MAX_SIDE seconds long on the side `near` the drop ('end' or 'start') so an
+    hour-long log costs no more than a short one."""
     segs = [(max(a, lo), min(b, hi)) for a, b in ch.segments
             if min(b, hi) - max(a, lo) >= MIN_SIDE_SEGMENT]
     if not segs:
         return None
-    return segs[0][0], segs[-1][1]
+    a, b = segs[0][0], segs[-1][1]
+    if near == "end":
+        a = max(a, b - MAX_SIDE)
+    elif near == "start":
+        b = min(b, a + MAX_SIDE)
+    return a, b
 
 
 def identify_side(ch: Channel, lo: float, hi: float, side: str,
@@ -271,7 +280,7 @@ def identify_side(ch: Channel, lo: float, hi: float, side: str,
     """Batch estimate of one side of the drop, or the reason there is none."""
     if hi - lo < 1.0:
         return f"no data {side} the drop yet"
-    win = _side_window(ch, lo, hi)
+    win = _side_window(ch, lo, hi, "end" if side == "before" else "start")
     if win is None:
         return f"no stick excitation {side} the drop ({lo:.1f}-{hi:.1f} s)"
     t, u, y = ch.window(*win)
@@ -333,7 +342,8 @@ def detect_drop(channels: dict[str, Channel | ChannelError],
             w |= (ch.t >= a) & (ch.t <= b)
         w &= ch.valid
         lo, hi = ch.segments[0][0], ch.segments[-1][1]
-        t, u, y = ch.window(lo, hi)
+        # Bandwidth and delay hints only: the first MAX_SIDE seconds of manoeuvres suffice.
+        t, u, y = ch.window(lo, min(hi, lo + MAX_SIDE))
         if t.size < 50:
             continue
         try:

@@ -47,25 +47,46 @@ def discretise(A: np.ndarray, B: np.ndarray, h: float) -> tuple[np.ndarray, np.n
     """(Phi, Gamma, Gamma_ramp) over a step h [s] for an invertible A.
 
     Gamma: response to an input held at 1; Gamma_ramp: to an input ramping 0 -> 1 over h.
+    Scalar arithmetic on purpose: this runs for every filter and every candidate delay.
     """
     phi = expm2(A, h)
     if h == 0:
         return phi, np.zeros(2), np.zeros(2)
-    Ah = A * h
-    if np.max(np.sum(np.abs(Ah), axis=1)) < 0.5:
-        # Small steps: the closed forms below cancel badly; sum the series instead.
-        # G = h sum (Ah)^n/(n+1)!, H = h sum (Ah)^n/(n+2)!
-        G = np.zeros((2, 2))
-        H = np.zeros((2, 2))
-        term = np.eye(2)  # (Ah)^n / n!
-        for n in range(18):
-            G += term / (n + 1)
-            H += term / ((n + 1) * (n + 2))
-            term = term @ Ah / (n + 1)
-        return phi, h * (G @ B), h * (H @ B)
-    Ai = inv2(A)
-    G = Ai @ (phi - np.eye(2))  # integral of e^(A s) ds over [0, h]
-    return phi, G @ B, Ai @ (G - h * np.eye(2)) @ B / h
+    a, b, c, d = (float(A[0, 0]) * h, float(A[0, 1]) * h, float(A[1, 0]) * h,
+                  float(A[1, 1]) * h)
+    b0, b1 = float(B[0]), float(B[1])
+    if max(abs(a) + abs(b), abs(c) + abs(d)) < 0.05:
+        # Small steps: the closed forms below cancel; G = h sum (Ah)^n/(n+1)!,
+        # H = h sum (Ah)^n/(n+2)! converge to rounding in 9 terms.
+        t11, t12, t21, t22 = 1.0, 0.0, 0.0, 1.0  # (Ah)^n / n!
+        g11 = g12 = g21 = g22 = 0.0
+        k11 = k12 = k21 = k22 = 0.0
+        for n in range(9):
+            f, q = 1.0 / (n + 1), 1.0 / ((n + 1) * (n + 2))
+            g11 += t11 * f
+            g12 += t12 * f
+            g21 += t21 * f
+            g22 += t22 * f
+            k11 += t11 * q
+            k12 += t12 * q
+            k21 += t21 * q
+            k22 += t22 * q
+            t11, t12, t21, t22 = ((t11 * a + t12 * c) * f, (t11 * b + t12 * d) * f,
+                                  (t21 * a + t22 * c) * f, (t21 * b + t22 * d) * f)
+        gam = np.array([h * (g11 * b0 + g12 * b1), h * (g21 * b0 + g22 * b1)])
+        ramp = np.array([h * (k11 * b0 + k12 * b1), h * (k21 * b0 + k22 * b1)])
+        return phi, gam, ramp
+    # G = A^-1 (Phi - I) = integral of e^(A s) ds over [0, h]; H h = A^-1 (G - h I)
+    det = (a * d - b * c) / (h * h)
+    i11, i12, i21, i22 = d / h / det, -b / h / det, -c / h / det, a / h / det
+    p11, p12, p21, p22 = phi[0, 0] - 1.0, phi[0, 1], phi[1, 0], phi[1, 1] - 1.0
+    g11, g12 = i11 * p11 + i12 * p21, i11 * p12 + i12 * p22
+    g21, g22 = i21 * p11 + i22 * p21, i21 * p12 + i22 * p22
+    q11, q12, q21, q22 = g11 - h, g12, g21, g22 - h
+    k11, k12 = (i11 * q11 + i12 * q21) / h, (i11 * q12 + i12 * q22) / h
+    k21, k22 = (i21 * q11 + i22 * q21) / h, (i21 * q12 + i22 * q22) / h
+    return (phi, np.array([g11 * b0 + g12 * b1, g21 * b0 + g22 * b1]),
+            np.array([k11 * b0 + k12 * b1, k21 * b0 + k22 * b1]))
 
 
 def state_tf(phi: np.ndarray, g: np.ndarray) -> tuple[list[np.ndarray], np.ndarray]:

@@ -1,6 +1,6 @@
 """Streaming identification: O(1) work and memory per sample, one object per channel.
 
-    est = OnlineEstimator(bandwidth=3.0, forgetting_time=20.0)
+    est = OnlineEstimator(bandwidth=0.5 / T, delay=d)   # T, d e.g. from a batch fit
     for t, u, y in samples:
         est.update(t, u, y)
     e = est.estimate()          # OnlineEstimate: T, zeta, k, bias, CIs, state
@@ -17,6 +17,11 @@ what firmware_module/ computes on board in float32 (see its README for the mirro
 
 Sums are only updated while the stick moves (excitation gating): a still stick neither
 updates nor supports a new claim, the previous estimate is held.
+
+Fixed-filter least squares is biased by sensor noise (the batch default removes that with
+SRIVC); the bias is smallest with the bandwidth near 0.5/T and the transport delay given:
+on SITL flights the online T then lands within ~1 % of the batch estimate for the attitude
+and altitude channels (`mavid bench online`).
 """
 
 from __future__ import annotations

@@ -50,7 +50,8 @@ def plan_steps(sc: Scenario, rng: np.random.Generator, drop_time: float | None =
                duration: float | None = None) -> list[Segment]:
     """The reference-step segments of a flight (times in s from take-off)."""
     duration = sc.duration if duration is None else duration
-    split = drop_time if drop_time is not None else sc.drop_time
+    split = sc.pilot.split if sc.pilot.split is not None else (
+        drop_time if drop_time is not None else sc.drop_time)
     if split is None or not (0 < split < duration):
         split = duration / 2
     active = [c for c in CHANNELS if sc.channels[c].pilot]

@@ -29,7 +29,8 @@ Top level
 [pilot]    mode = "steps" | "programme" | "none"; programme = path of a CSV/JSON stick
            programme (relative to the scenario file); rate [Hz] = 50; random = false (true: a
            random operator from the population per seed); gain, lead, integral,
-           reaction_delay, neuromuscular_lag, remnant, remnant_bw (OperatorParams overrides)
+           reaction_delay, neuromuscular_lag, remnant, remnant_bw (OperatorParams overrides);
+           split [s] = drop_time (when the steps programme starts its second round of channels)
 [streams]  MESSAGE_NAME = rate [Hz] (0 disables); defaults in DEFAULT_STREAMS
 """
 
@@ -112,6 +113,10 @@ class PilotSpec:
     rate: float = 50.0
     random: bool = False
     operator: dict[str, float] = field(default_factory=dict)
+    # Time [s] at which the step programme starts its second round of channels; default the
+    # drop time. A pilot who does not know when the payload goes sets it elsewhere, so a
+    # manoeuvre straddles the drop.
+    split: float | None = None
 
 
 @dataclass(frozen=True)
@@ -281,8 +286,9 @@ def parse_scenario(data: dict[str, Any], source: str = "<dict>",
                 "remnant_bw"):
         if key in pi.data:
             op[key] = pi.number(key, 0.0, lo=0.0, hi=100.0)
+    split = pi.number("split", -1.0, lo=-1.0) if "split" in pi.data else None
     kw["pilot"] = PilotSpec(mode, prog_path, pi.number("rate", 50.0, lo=1.0, hi=1000.0),
-                            pi.boolean("random", False), op)
+                            pi.boolean("random", False), op, split)
     pi.done()
 
     st = r.table("streams")

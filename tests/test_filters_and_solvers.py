@@ -81,3 +81,17 @@ def test_cramer2_hand_values():
     assert det == 80000.0
     assert p1 == pytest.approx(0.085) and p2 == pytest.approx(0.2)
     assert cramer2(1.0, 1.0, 1.0, 1.0, 1.0)[2] == 0.0
+
+
+def test_lapack_path_matches_the_matrix_free_reference():
+    from mavid.identify.srivc import solve_sums
+
+    rng = np.random.default_rng(11)
+    for n in (4, 6, 7):
+        X = rng.normal(size=(300, n)) * rng.uniform(0.01, 100, size=n)
+        Z = X + 0.1 * rng.normal(size=X.shape)
+        y = X @ rng.normal(size=n) + 0.01 * rng.normal(size=300)
+        fast, ref = solve_sums(Z, X, y), solve_sums(Z, X, y, reference=True)
+        assert np.allclose(fast, ref, rtol=1e-9, atol=1e-12)
+    Xs = np.column_stack([X[:, 0], 2 * X[:, 0]])
+    assert solve_sums(Xs, Xs, y) is None and solve_sums(Xs, Xs, y, reference=True) is None

@@ -42,7 +42,9 @@ def identify(t, u, y, method: str = "default", t0: float | None = None, t1: floa
     y0, u0 = float(np.mean(y[sl])), float(np.mean(u[sl]))
     prob = Problem(u - u0, y - y0, sl.start, sl.stop - sl.start, dt)
     mod = robust if method == "default" else oe
-    res = mod.fit(prob, t, name, delay=delay, max_delay=max_delay)
+    # Candidate models may blow up while the search runs; that is handled, not warned about.
+    with np.errstate(over="ignore", invalid="ignore"):
+        res = mod.fit(prob, t, name, delay=delay, max_delay=max_delay)
     res.bias += y0 - res.k * u0
     res.y = res.y + y0
     res.y_model = res.y_model + y0

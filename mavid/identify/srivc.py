@@ -15,9 +15,11 @@ estimator and the C core share.
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy import linalg
 
 from mavid.identify.covariance import correlation_inflation
 from mavid.identify.linsolve import solve_small
@@ -35,21 +37,39 @@ class Fit:
     converged: bool = True
     iterations: int = 0
     cov_parts: tuple | None = field(default=None, repr=False)
+    cost: float | None = None  # output error of this iterate, once known
 
     def covariance(self) -> np.ndarray | None:
         """SRIVC covariance of [p1, p2, k, bias, c0, c1, delay] (None before any SRIVC step)."""
         return None if self.cov_parts is None else _covariance(*self.cov_parts)
 
 
-def solve_sums(Z: np.ndarray, X: np.ndarray, target: np.ndarray) -> np.ndarray | None:
-    """theta from the sums Z^T X theta = Z^T target (columns scaled for conditioning)."""
+def solve_sums(Z: np.ndarray, X: np.ndarray, target: np.ndarray,
+               reference: bool = False) -> np.ndarray | None:
+    """theta from the sums Z^T X theta = Z^T target (columns scaled for conditioning).
+
+    LAPACK solves it (fast); reference=True uses the matrix-free elimination the C core
+    mirrors (mavid.identify.linsolve), which the tests compare it with. None when singular.
+    """
     scale = np.sqrt(np.sum(X * X, axis=0))
     scale[scale == 0] = 1.0
     Xs, Zs = X / scale, Z / scale
-    sol = solve_small((Zs.T @ Xs).tolist(), (Zs.T @ target).tolist())
-    if sol is None:
+    M, v = Zs.T @ Xs, Zs.T @ target
+    if reference:
+        sol = solve_small(M.tolist(), v.tolist())
+        return None if sol is None else np.asarray(sol) / scale
+    rs = np.max(np.abs(M), axis=1)
+    if not np.all(np.isfinite(M)) or np.any(rs == 0):
         return None
-    return np.asarray(sol) / scale
+    # The same rule as linsolve.solve_small: rows scaled, partial pivoting, a pivot below
+    # 1e-12 of its row scale means singular sums.
+    with warnings.catch_warnings():  # a singular factor is reported below, not warned
+        warnings.simplefilter("ignore", linalg.LinAlgWarning)
+        lu, piv = linalg.lu_factor(M / rs[:, None], check_finite=False)
+    if np.min(np.abs(np.diag(lu))) <= 1e-12:
+        return None
+    sol = linalg.lu_solve((lu, piv), v / rs, check_finite=False)
+    return sol / scale if np.all(np.isfinite(sol)) else None
 
 
 class Problem:
@@ -105,6 +125,8 @@ class Problem:
             xhat = X[:, 2:6] @ theta[2:6]
         else:
             xhat = self.model_output(theta, delay)
+        e = self.y - xhat
+        fit.cost = float(e @ e) if np.isfinite(e).all() else math.inf  # of the input iterate
         xf0, xf1, xf2 = pf.foh(xhat)
         Z = X.copy()
         Z[:, 0], Z[:, 1] = -xf2, -xf1
@@ -278,33 +300,37 @@ def srivc(prob: Problem, start: Fit, free_delay: bool, dmax: float, max_step: fl
           max_iter: int = 40, tol: float = 1e-8) -> Fit:
     """SRIVC iterations from `start` until theta and the delay settle.
 
-    SRIVC is not a descent method, so every iterate is re-simulated: the best output fit seen
-    is what is returned, and iterations stop (not converged) when an iterate loses a real time
+    SRIVC is not a descent method, so every iterate's output error is checked (each step
+    re-simulates its input iterate for the instruments anyway): the best iterate seen is what
+    is returned, and iterations stop (not converged) when an iterate loses a real time
     constant or its output error grows well past the best (divergence, e.g. a delay walking
     away on noisy data)."""
-    cur = start
-    best, best_cost = start, output_cost(prob, start)
     floor = 1e-20 * (float(prob.y @ prob.y) + 1.0)  # exact data: costs are rounding noise
+    cur = start
+    best: Fit | None = None
     for it in range(1, max_iter + 1):
-        nxt = prob.srivc_step(cur, free_delay, max_step, dmax)
+        nxt = prob.srivc_step(cur, free_delay, max_step, dmax)  # sets cur.cost
+        if it > 1 and cur.cost is not None:
+            if best is None or cur.cost <= best.cost + floor:
+                best = cur
+            elif not cur.cost <= 1.5 * best.cost + floor:
+                best.converged = False
+                return best
         if nxt is None or not nxt.theta[0] > 0:
-            best.converged = False
-            return best
+            out = best or cur
+            out.converged = False
+            return out
         nxt.iterations = it
-        cost = output_cost(prob, nxt)
-        if it > 1 and not cost <= 1.5 * best_cost + floor:
-            best.converged = False
-            return best
-        if it == 1:
-            best_cost = math.inf  # the least-squares start is only a start
         change = np.max(np.abs(nxt.theta[:3] - cur.theta[:3]) / (np.abs(cur.theta[:3]) + 1e-12))
         dchange = abs(nxt.delay - cur.delay) / prob.dt
         cur = nxt
-        if cost <= best_cost * (1 + 1e-9) + floor:
-            best, best_cost = cur, cost
         if change < tol and dchange < 1e-5:
             cur.converged = True
-            return cur if cost <= best_cost * (1 + 1e-6) + floor else best
+            return cur
     # Rounding can keep the last digits moving; only a real wander counts as not converged.
     cur.converged = change < 1e-6 and dchange < 1e-3
-    return cur if cost <= best_cost * (1 + 1e-6) + floor else best
+    if best is not None and best.cost is not None and cur.cost is None:
+        cur.cost = output_cost(prob, cur)
+        if cur.cost > best.cost + floor:
+            return best
+    return cur
