@@ -5,7 +5,8 @@ A vehicle is (sysid, vehicle_type) as its logs report; an airframe group is the 
 Each vehicle's value for a channel is the median over its logs (pre-drop phase when the log has
 a drop, so a payload release does not blur the comparison). Outliers: |z| > 3.5 with
 z = 0.6745 (x - median) / MAD over the vehicles of the group (Iglewicz & Hoaglin), with the MAD
-floored at 2 % of the median so a very uniform fleet does not flag noise.
+floored at 2 % of the median so a very uniform fleet does not flag noise, and only when the
+offset is also beyond 3 standard errors of the vehicle's own median (its log-to-log scatter).
 """
 
 from __future__ import annotations
@@ -23,6 +24,8 @@ import numpy as np
 from mavid.errors import MavidError
 
 Z_LIMIT = 3.5
+MIN_LOGS = 2
+MIN_TRUSTED = 0.5  # share of a vehicle's fits of a channel that must be trustworthy
 MAD_FLOOR = 0.02
 PARAMS = ("T", "zeta", "k")
 
@@ -34,12 +37,21 @@ class VehicleStat:
     channel: str
     n_logs: int
     values: dict[str, float]
+    se: dict[str, float] = field(default_factory=dict)  # within-vehicle standard error
     z: dict[str, float] = field(default_factory=dict)
     trend: dict[str, float] = field(default_factory=dict)  # relative change per log
+    offset: dict[str, float] = field(default_factory=dict)  # value - group median
+    trusted: float = 1.0  # share of this vehicle's fits of the channel that were trustworthy
 
     @property
     def outlier(self) -> list[str]:
-        return [p for p, z in self.z.items() if math.isfinite(z) and abs(z) > Z_LIMIT]
+        """Parameters far from the fleet (|z| > 3.5) by more than this vehicle's own scatter
+        explains (3 standard errors of its median): a channel whose fits wander from log to
+        log is not called an outlier on a few lucky numbers."""
+        return [p for p, z in self.z.items()
+                if math.isfinite(z) and abs(z) > Z_LIMIT and self.n_logs >= MIN_LOGS
+                and self.trusted >= MIN_TRUSTED
+                and abs(self.offset.get(p, 0.0)) > 3.0 * self.se.get(p, math.inf)]
 
 
 @dataclass
@@ -93,6 +105,11 @@ def build(rows: list[dict]) -> FleetReport:
                      if r.get("error") and not r.get("channel")})
     has_drop = {r["file"] for r in rows if r.get("phase") == "pre"}
     per: dict[tuple[str, str, str], list[dict]] = defaultdict(list)
+    tried: dict[tuple[str, str, str], int] = defaultdict(int)
+    for r in rows:
+        if not r.get("channel") or r.get("phase") not in ("all", None):
+            continue
+        tried[(f"type {r.get('vehicle_type')}", f"sysid {r.get('sysid')}", r["channel"])] += 1
     for r in rows:
         if r.get("error") or not r.get("channel") or r.get("T") is None:
             continue
@@ -107,7 +124,13 @@ def build(rows: list[dict]) -> FleetReport:
     stats = []
     for (airframe, vehicle, ch), rs in sorted(per.items()):
         rs.sort(key=lambda r: r["file"])
-        vals = {p: float(np.median([r[p] for r in rs if r.get(p) is not None])) for p in PARAMS}
+        vals, se = {}, {}
+        for p in PARAMS:
+            x = np.array([r[p] for r in rs if r.get(p) is not None], dtype=float)
+            vals[p] = float(np.median(x))
+            # standard error of a median from the MAD (normal scale), n >= 2
+            mad = float(np.median(np.abs(x - vals[p]))) * 1.4826
+            se[p] = 1.2533 * mad / math.sqrt(x.size) if x.size > 1 else math.inf
         trend = {}
         if len(rs) >= 3:
             x = np.arange(len(rs))
@@ -115,7 +138,9 @@ def build(rows: list[dict]) -> FleetReport:
                 y = np.array([r[p] for r in rs], dtype=float)
                 slope = np.polyfit(x, y, 1)[0]
                 trend[p] = float(slope / vals[p]) if vals[p] else math.nan
-        stats.append(VehicleStat(vehicle, airframe, ch, len(rs), vals, trend=trend))
+        share = len(rs) / max(tried[(airframe, vehicle, ch)], len(rs))
+        stats.append(VehicleStat(vehicle, airframe, ch, len(rs), vals, se=se, trend=trend,
+                                 trusted=share))
     groups: dict[tuple[str, str], dict[str, tuple[float, float]]] = {}
     by_group: dict[tuple[str, str], list[VehicleStat]] = defaultdict(list)
     for s in stats:
@@ -129,6 +154,7 @@ def build(rows: list[dict]) -> FleetReport:
             mad = max(mad, MAD_FLOOR * abs(med))
             g[p] = (med, mad)
             for s in ss:
+                s.offset[p] = s.values[p] - med
                 s.z[p] = 0.6745 * (s.values[p] - med) / mad if len(ss) >= 3 and mad > 0 \
                     else math.nan
         groups[key] = g
