@@ -207,13 +207,13 @@ def simulate_window(prob: Problem, T: float, zeta: float, k: float, delay: float
 
 
 def initial_fit(prob: Problem, dmax: float, free_delay: bool, delay: float = 0.0) -> Fit | None:
-    """Stage 1: SVF least squares. Of filter bandwidths spaced by ~4x between the record's
+    """Stage 1: SVF least squares. Of filter bandwidths spaced by ~6x between the record's
     lowest resolvable frequency and an eighth of Nyquist, the one whose model re-simulates best
     wins (least squares is noise-biased at high bandwidth, blind at low); then every
     whole-sample delay up to dmax is tried at once (batched normal equations)."""
     dt = prob.dt
     lo, hi = 4.0 / (prob.n * dt), math.pi / dt / 8
-    bands = list(np.geomspace(lo, hi, max(2, int(math.log(hi / lo) / math.log(4)) + 1)))
+    bands = list(np.geomspace(lo, hi, max(2, int(math.log(hi / lo) / math.log(6)) + 1)))
     best: tuple[float, Fit, Prefilter] | None = None
     d0 = delay if not free_delay else min(dmax, 0.1 * dmax + dt)
     for lam in bands:
@@ -297,7 +297,7 @@ def output_cost(prob: Problem, fit: Fit) -> float:
 
 
 def srivc(prob: Problem, start: Fit, free_delay: bool, dmax: float, max_step: float,
-          max_iter: int = 40, tol: float = 1e-8) -> Fit:
+          max_iter: int = 40, tol: float = 1e-6) -> Fit:
     """SRIVC iterations from `start` until theta and the delay settle.
 
     SRIVC is not a descent method, so every iterate's output error is checked (each step
@@ -324,11 +324,11 @@ def srivc(prob: Problem, start: Fit, free_delay: bool, dmax: float, max_step: fl
         change = np.max(np.abs(nxt.theta[:3] - cur.theta[:3]) / (np.abs(cur.theta[:3]) + 1e-12))
         dchange = abs(nxt.delay - cur.delay) / prob.dt
         cur = nxt
-        if change < tol and dchange < 1e-5:
+        if change < tol and dchange < 1e-3:
             cur.converged = True
             return cur
     # Rounding can keep the last digits moving; only a real wander counts as not converged.
-    cur.converged = change < 1e-6 and dchange < 1e-3
+    cur.converged = change < 1e-4 and dchange < 1e-2
     if best is not None and best.cost is not None and cur.cost is None:
         cur.cost = output_cost(prob, cur)
         if cur.cost > best.cost + floor:
