@@ -54,7 +54,8 @@ def fit(prob: Problem, t: np.ndarray, name: str, delay: float | None = None,
     z_keep = max(Z95, math.sqrt(math.log(prob.n)))
     if free and math.isfinite(var["delay"]) and abs(f.delay) <= z_keep * math.sqrt(var["delay"]):
         # The delay is not distinguishable from zero: fix it there.
-        g = srivc(prob, Fit(f.theta.copy(), f.rss, 0.0), False, dmax, 0.0)
+        # Starting from the free fit, a few steps settle the small change (cheap).
+        g = srivc(prob, Fit(f.theta.copy(), f.rss, 0.0), False, dmax, 0.0, max_iter=6)
         if g.converged and g.theta[0] > 0:
             f, var = g, _variances(g)
             var["delay"] = delay_ci_var
