@@ -5,24 +5,18 @@ from __future__ import annotations
 
 import json
 import math
-import socket
 import subprocess
 import sys
 import time
 
 import numpy as np
 import pytest
+from netutil import free_udp_port  # noqa: E402
 from pymavlink.dialects.v20 import ardupilotmega as mav
 
 from mavid.live import LiveSession, tlog_record
 from mavid.logs import load
 from mavid.model import SecondOrder
-
-
-def free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def write_scenario(folder, duration: float, drop_time: float, event: bool, seed: int = 0):

@@ -9,6 +9,7 @@ import threading
 import time
 
 import pytest
+from netutil import free_udp_port  # noqa: E402
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mav
 
@@ -20,12 +21,6 @@ from sitl.scenario import resolve
 M = mavutil.mavlink
 
 
-def free_udp_port() -> int:
-    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    s.bind(("127.0.0.1", 0))
-    port = s.getsockname()[1]
-    s.close()
-    return port
 
 
 class Live:
