@@ -45,13 +45,24 @@ def fit(prob: Problem, t: np.ndarray, name: str, delay: float | None = None,
     if f is None:
         raise IdentificationError(f"{name}: the filtered sums are singular for every filter "
                                   "bandwidth (input and output carry no usable information)")
-    f = srivc(prob, f, free, dmax, max_step=2 * prob.dt)
     warnings: list[str] = []
-    var = _variances(f)
-    delay_ci_var = var["delay"]
     # BIC-like threshold (sqrt(ln N) sigma, at least 1.96): a spurious delay costs accuracy
     # in T and zeta, a real one of a few samples still passes.
     z_keep = max(Z95, math.sqrt(math.log(prob.n)))
+    if free:
+        # Forward selection: the no-delay model first; one SRIVC step with the delay column
+        # tests it (first order in the delay) before the joint iterations are paid for.
+        f0 = srivc(prob, Fit(f.theta.copy(), f.rss, 0.0), False, dmax, 0.0)
+        probe = prob.srivc_step(f0, True, dmax, dmax) if f0.converged else None
+        cov = probe.covariance() if probe is not None else None
+        if cov is not None and math.isfinite(cov[6, 6]) and \
+                abs(probe.delay) <= z_keep * math.sqrt(cov[6, 6]) and f0.theta[0] > 0:
+            var = _variances(f0)
+            var["delay"] = float(cov[6, 6])
+            return _result(prob, t, name, f0, var, True, dmax, warnings)
+    f = srivc(prob, f, free, dmax, max_step=2 * prob.dt)
+    var = _variances(f)
+    delay_ci_var = var["delay"]
     if free and math.isfinite(var["delay"]) and abs(f.delay) <= z_keep * math.sqrt(var["delay"]):
         # The delay is not distinguishable from zero: fix it there.
         # Starting from the free fit, a few steps settle the small change (cheap).
@@ -59,6 +70,11 @@ def fit(prob: Problem, t: np.ndarray, name: str, delay: float | None = None,
         if g.converged and g.theta[0] > 0:
             f, var = g, _variances(g)
             var["delay"] = delay_ci_var
+    return _result(prob, t, name, f, var, free, dmax, warnings)
+
+
+def _result(prob: Problem, t: np.ndarray, name: str, f: Fit, var: dict[str, float],
+            free: bool, dmax: float, warnings: list[str]) -> Identification:
     if free and dmax > 0 and f.delay >= dmax - prob.dt:
         warnings.append(f"delay {f.delay:.3f} s is at the search limit {dmax:.3f} s")
     if not f.converged:
