@@ -16,7 +16,7 @@ from mavid.errors import IdentificationError
 from mavid.identify.covariance import Z95
 from mavid.identify.outcome import build
 from mavid.identify.result import Identification
-from mavid.identify.srivc import Fit, Problem, initial_fit, oe_params, srivc
+from mavid.identify.srivc import Fit, Problem, delay_start, initial_fit, oe_params, srivc
 
 
 def default_max_delay(prob: Problem, max_delay: float | None) -> float:
@@ -41,7 +41,7 @@ def fit(prob: Problem, t: np.ndarray, name: str, delay: float | None = None,
     """Identify T, zeta, k, bias and (unless `delay` is given) the delay on one interval."""
     free = delay is None
     dmax = default_max_delay(prob, max_delay)
-    f = initial_fit(prob, dmax, free, 0.0 if free else float(delay))
+    f = initial_fit(prob, dmax, False, 0.0 if free else float(delay))
     if f is None:
         raise IdentificationError(f"{name}: the filtered sums are singular for every filter "
                                   "bandwidth (input and output carry no usable information)")
@@ -60,6 +60,7 @@ def fit(prob: Problem, t: np.ndarray, name: str, delay: float | None = None,
             var = _variances(f0)
             var["delay"] = float(cov[6, 6])
             return _result(prob, t, name, f0, var, True, dmax, warnings)
+        f = delay_start(prob, f, dmax)
     f = srivc(prob, f, free, dmax, max_step=2 * prob.dt)
     var = _variances(f)
     delay_ci_var = var["delay"]

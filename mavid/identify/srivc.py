@@ -38,6 +38,7 @@ class Fit:
     iterations: int = 0
     cov_parts: tuple | None = field(default=None, repr=False)
     cost: float | None = None  # output error of this iterate, once known
+    prefilter: Prefilter | None = field(default=None, repr=False)  # stage 1's filter
 
     def covariance(self) -> np.ndarray | None:
         """SRIVC covariance of [p1, p2, k, bias, c0, c1, delay] (None before any SRIVC step)."""
@@ -226,18 +227,29 @@ def initial_fit(prob: Problem, dmax: float, free_delay: bool, delay: float = 0.0
             best = (err, f, pf)
     if best is None:
         return None
-    _, f, pf = best
+    cost, f, pf = best
+    f.cost, f.prefilter = cost, pf
     if not free_delay:
         return f
-    g = delay_scan(prob, pf, int(round(dmax / dt)))
+    return delay_start(prob, f, dmax)
+
+
+def delay_start(prob: Problem, f: Fit, dmax: float) -> Fit:
+    """The stage-1 fit at the best whole-sample delay of the batched scan (with f's filter),
+    or f itself when the scan finds nothing that re-simulates better."""
+    pf = f.prefilter
+    g = delay_scan(prob, pf, int(round(dmax / prob.dt)))
     if g is None:
         return f
     # The scan's filter starts early (its initial-state terms are not the plant's): refit at
     # the chosen delay exactly before comparing output errors.
     g = prob.ls(pf, g.delay)
-    if g is None or not g.theta[0] > 0 or output_cost(prob, g) > best[0]:
+    if g is None or not g.theta[0] > 0:
         return f
-    return g
+    g.cost = output_cost(prob, g)
+    if f.cost is None:
+        f.cost = output_cost(prob, f)
+    return g if g.cost <= f.cost else f
 
 
 def delay_scan(prob: Problem, pf: Prefilter, m_max: int) -> Fit | None:
