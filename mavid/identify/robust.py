@@ -1,8 +1,10 @@
-"""method="default": SVF least squares -> SRIVC with joint delay estimation.
+"""method="default": SVF least squares -> SRIVC, the delay chosen by forward selection.
 
-The delay is kept only when the data support it: if it is within max(1.96, sqrt(ln N))
-standard errors of zero the model is refitted with no delay (fewer free parameters, lower
-variance of T and zeta), and the reported delay_ci is still the free fit's interval so the
+The no-delay model is fitted first; one SRIVC step with the delay column tests whether a delay
+is within max(1.96, sqrt(ln N)) standard errors of zero (BIC-like). Only a significant delay
+pays for the whole-sample delay scan and the joint iterations; if the joint fit's delay then
+turns out insignificant after all, the model is refitted with none (fewer free parameters,
+lower variance of T and zeta). The reported delay_ci is always the free fit's interval, so the
 uncertainty stays visible.
 """
 
