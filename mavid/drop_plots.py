@@ -38,7 +38,9 @@ def drop_figure(analysis: DropAnalysis, channels: dict[str, Channel | ChannelErr
         # Bandwidth near 0.5/T and the batch delay: the online least squares' sweet spot.
         lam = (bandwidths or {}).get(s.name, 0.5 / pre.T)
         tr = batch_track(ch.t, ch.u, ch.y, every=0.2, bandwidth=lam,
-                         delay=max(pre.delay, 0.0) if np.isfinite(pre.delay) else 0.0)
+                         delay=max(pre.delay, 0.0) if np.isfinite(pre.delay) else 0.0,
+                         noise_var=pre.residual_rms**2 if np.isfinite(pre.residual_rms)
+                         else 0.0)
         ok = tr.valid
         ax_t.fill_between(tr.t, np.where(ok, tr.T_lo, np.nan), np.where(ok, tr.T_hi, np.nan),
                           color="tab:blue", alpha=0.2, lw=0)

@@ -19,9 +19,12 @@ Sums are only updated while the stick moves (excitation gating): a still stick n
 updates nor supports a new claim, the previous estimate is held.
 
 Fixed-filter least squares is biased by sensor noise (the batch default removes that with
-SRIVC); the bias is smallest with the bandwidth near 0.5/T and the transport delay given:
-on SITL flights the online T then lands within ~1 % of the batch estimate for the attitude
-and altitude channels (`mavid bench online`).
+SRIVC); the bias is smallest with the bandwidth near 0.5/T, the transport delay given, and the
+measurement-noise variance given (`noise_var`: a bias-compensated read-out that subtracts the
+filter's exact response to white noise from the sums). On the SITL payload-drop flight the
+online T and zeta then land within ~1 % of the batch estimate on roll, pitch, altitude and
+forward velocity (tests/test_online_bias.py). The C core (firmware_module) mirrors the
+noise_var = 0 read-out; the compensation is a read-out-only term it can add without state.
 """
 
 from __future__ import annotations
@@ -47,7 +50,11 @@ class OnlineConfig:
     excitation_time [s]: window of that std; warmup [s]: filter start-up excluded (default
     6/lam); min_info: minimum forgotten sample count before a claim; delay [s]: the stick's
     transport delay (e.g. from a batch fit), applied without a delay line as the first-order
-    F u(t - d) = F u - d sF u (error ~ (d lam)^2 / 2 relative: keep d lam < 0.3)."""
+    F u(t - d) = F u - d sF u (error ~ (d lam)^2 / 2 relative: keep d lam < 0.3);
+    noise_var [output units^2]: variance of white measurement noise on y (e.g. a batch fit's
+    residual_rms^2). When given, the read-out subtracts the noise's known contribution to the
+    sums (bias-compensated least squares: the filter's response to white noise is computed
+    exactly), which removes most of the fixed-filter noise bias. 0 = plain least squares."""
 
     bandwidth: float = 3.0
     forgetting_time: float = 20.0
@@ -57,6 +64,7 @@ class OnlineConfig:
     min_info: float = 200.0
     max_rel_ci: float = 0.5
     delay: float = 0.0
+    noise_var: float = 0.0
 
     def __post_init__(self) -> None:
         if not (self.bandwidth > 0 and self.forgetting_time > 0 and self.excitation_time > 0):
@@ -117,6 +125,31 @@ def filter_coefficients(lam: float, h: float) -> tuple[float, ...]:
     g1 = lam * a * E
     r1 = g0 / h
     return (*phi, g0, g1, r0, r1)
+
+
+def noise_moments(lam: float, h: float) -> tuple[list[list[float]], list[float], float]:
+    """Stationary second moments, per unit variance of white noise v on the y samples, of the
+    noise parts of phi[0:2] = [-s^2F y/lam^2, -sF y/lam] and of the target F y (first-order-hold
+    filter of step h): (E[phi phi^T] 2x2, E[phi F y] 2, E[(F y)^2]).
+
+    With z = x - r v (x the filter state, r the ramp vector) the recursion is a plain one,
+    z' = Phi z + (Phi r + g - r) v, whose covariance solves a discrete Lyapunov equation."""
+    from scipy.linalg import solve_discrete_lyapunov
+
+    p00, p01, p10, p11, g0, g1, r0, r1 = filter_coefficients(lam, h)
+    phi = np.array([[p00, p01], [p10, p11]])
+    rv = np.array([r0, r1])
+    cv = phi @ rv + np.array([g0, g1]) - rv
+    pz = solve_discrete_lyapunov(phi, np.outer(cv, cv))
+    # joint covariance of (x0, x1, v): x = z + r v, z independent of the current v
+    C = np.zeros((3, 3))
+    C[:2, :2] = pz + np.outer(rv, rv)
+    C[:2, 2] = C[2, :2] = rv
+    C[2, 2] = 1.0
+    # rows: phi0 = -(lam^2 (v - x0) - 2 lam x1)/lam^2, phi1 = -x1/lam, target x0
+    M = np.array([[1.0, 2.0 / lam, -1.0], [0.0, -1.0 / lam, 0.0], [1.0, 0.0, 0.0]])
+    S = M @ C @ M.T
+    return S[:2, :2].tolist(), S[:2, 2].tolist(), float(S[2, 2])
 
 
 class OnlineEstimator:
@@ -222,7 +255,18 @@ class OnlineEstimator:
             return OnlineEstimate(t, NOT_IDENTIFIABLE, n_eff=self.n_eff,
                                   reason="not enough excited samples yet")
         m = self._matrix()
-        th = solve_small(m, self.r, rcond=1e-9)
+        r = list(self.r)
+        syy = self.syy
+        if c.noise_var > 0 and self._h > 0:
+            # Bias compensation: remove the white noise's share of the forgotten sums.
+            spp, spy, syy_n = noise_moments(c.bandwidth, self._h)
+            w = c.noise_var * self.n_eff
+            for i in range(2):
+                r[i] -= w * spy[i]
+                for j in range(2):
+                    m[i][j] -= w * spp[i][j]
+            syy -= w * syy_n
+        th = solve_small(m, r, rcond=1e-9)
         if th is None:
             return OnlineEstimate(t, NOT_IDENTIFIABLE, n_eff=self.n_eff,
                                   reason="sums are singular (input does not excite the model)")
@@ -233,7 +277,7 @@ class OnlineEstimator:
                                   reason=f"T^2 estimate {p1:.3g} <= 0")
         T = math.sqrt(p1)
         zeta = p2 / (2 * T)
-        rss = max(self.syy - sum(th[i] * self.r[i] for i in range(4)), 0.0)
+        rss = max(syy - sum(th[i] * r[i] for i in range(4)), 0.0)
         s2 = rss / max(self.n_eff - 4.0, 1.0)
         diag = []
         for i in range(3):
