@@ -4,8 +4,8 @@ with the batch estimate, and the drop detector on lockstep SITL flights.
 1. Cost: ns per OnlineEstimator.update (Python), per OnlineChangeDetector.update (two
    estimators + delay line), per estimate() read-out; state in numbers and bytes (float64).
 2. Online vs batch: the estimate after the first manoeuvres of the payload-drop flight against
-   mavid.identify's batch estimate on the same data, by SVF bandwidth (x 1/T) with and without
-   the stick delay line.
+   mavid.identify's batch estimate on the same data, by SVF bandwidth (x 1/T): plain, with the
+   stick delay line, and with the delay line plus the bias-compensated read-out (noise_var).
 3. Detection: drop time error of the offline detector (scan + refinement) on silent drops
    (scripted sticks across the drop, and the bundled silent-drop pilot), its statistic on
    flights without a drop against the threshold.
@@ -95,14 +95,17 @@ def online_vs_batch(folder: Path) -> list[tuple]:
         ch = chans[name]
         t, u, y = ch.window(ch.segments[0][0], 89.0)
         b = identify(t, u, y)
-        for use_delay in (False, True):
+        for mode in ("none", "delay line", "delay + noise var"):
+            use_delay = mode != "none"
             m = int(round(b.delay / ch.dt)) if use_delay else 0
             ud = np.r_[np.full(m, u[0]), u[: u.size - m]]
+            nv = b.residual_rms**2 if mode == "delay + noise var" else 0.0
             errs = []
             for f in (0.5, 1.0, 2.0):
-                tr = batch_track(t, ud, y, every=0.5, bandwidth=f / b.T, forgetting_time=1e6)
+                tr = batch_track(t, ud, y, every=0.5, bandwidth=f / b.T, forgetting_time=1e6,
+                                 noise_var=nv)
                 errs.append((100 * (tr.T[-1] / b.T - 1), 100 * (tr.zeta[-1] / b.zeta - 1)))
-            rows.append((name, b.T, b.zeta, b.delay if use_delay else 0.0, errs))
+            rows.append((name, b.T, b.zeta, mode, b.delay if use_delay else 0.0, errs))
     return rows
 
 
@@ -165,11 +168,11 @@ def run(args: argparse.Namespace) -> int:
         folder = Path(d)
         tab = Table(title="online T, zeta after the pre-drop manoeuvres vs batch (mavid.identify)"
                           ", error in % by SVF bandwidth")
-        for c in ("channel", "batch T [s]", "batch ζ", "delay line [s]", "0.5/T: T, ζ",
-                  "1/T: T, ζ", "2/T: T, ζ"):
+        for c in ("channel", "batch T [s]", "batch ζ", "stick delay / noise", "delay [s]",
+                  "0.5/T: T, ζ", "1/T: T, ζ", "2/T: T, ζ"):
             tab.add_column(c)
-        for name, T, z, dl, errs in online_vs_batch(folder):
-            tab.add_row(name, f"{T:.4f}", f"{z:.4f}", f"{dl:.3f}",
+        for name, T, z, mode, dl, errs in online_vs_batch(folder):
+            tab.add_row(name, f"{T:.4f}", f"{z:.4f}", mode, f"{dl:.3f}",
                         *[f"{a:+.1f}, {b:+.1f}" for a, b in errs])
         con.print(tab)
         tab = Table(title=f"offline drop detection (threshold {DEFAULT_THRESHOLD:g})")
