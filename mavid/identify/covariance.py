@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
 
 import numpy as np
 
@@ -29,23 +28,6 @@ def correlation_inflation(r: np.ndarray, max_lag: int = 200) -> float:
             break
         total += rho
     return max(1.0, 1.0 + 2.0 * total)
-
-
-def jacobian(fun: Callable[[np.ndarray], np.ndarray], x: np.ndarray,
-             lower: np.ndarray | None = None) -> np.ndarray:
-    """Finite-difference Jacobian of fun at x (central, one-sided at a lower bound)."""
-    y0 = fun(x)
-    J = np.empty((y0.size, x.size))
-    for i in range(x.size):
-        h = 1e-6 * max(abs(x[i]), 1e-3)
-        xp, xm = x.copy(), x.copy()
-        xp[i] += h
-        if lower is not None and x[i] - h < lower[i]:
-            J[:, i] = (fun(xp) - y0) / h
-        else:
-            xm[i] -= h
-            J[:, i] = (fun(xp) - fun(xm)) / (2 * h)
-    return J
 
 
 def covariance(J: np.ndarray, residual: np.ndarray, inflate: bool = True) -> np.ndarray:
