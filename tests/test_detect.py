@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from scripted import write_scripted_scenario
 
 import sitl
 from mavid.channels import extract_channels
@@ -53,23 +54,10 @@ def flight(seed: int, change: float | None, duration: float = 90.0, dt: float = 
 
 def write_programme_scenario(folder, drop_time: float, seed: int, duration: float = 60.0,
                              event: bool = False) -> str:
-    """A scenario whose scripted stick keeps roll, pitch and throttle moving across the drop
-    (the bundled pilot switches channels exactly at the drop, see test_bundled_silent_drop)."""
-    rng = np.random.default_rng(100 + seed)
-    rows = []
-    for axis in ("roll", "pitch", "throttle"):
-        t = 0.5
-        while t < duration:
-            rows.append((t, axis, rng.uniform(-0.3, 0.3)))
-            t += rng.uniform(0.8, 2.5)
-    rows.sort()
-    prog = folder / f"prog{seed}.csv"
-    prog.write_text("t,channel,value\n" + "".join(f"{t:.2f},{a},{v:.3f}\n" for t, a, v in rows))
-    sc = folder / f"quick{seed}.toml"
-    sc.write_text(f'name = "quick-drop-{seed}"\nduration = {duration}\ndrop_time = {drop_time}\n'
-                  f"drop_event_in_log = {'true' if event else 'false'}\n"
-                  f'[pilot]\nmode = "programme"\nprogramme = "{prog.name}"\n')
-    return str(sc)
+    """Every stick moving across the drop (the bundled pilot switches channels at the drop,
+    see test_bundled_silent_drop)."""
+    return str(write_scripted_scenario(folder, f"quick-drop-{seed}", duration, drop_time,
+                                       event, 100 + seed))
 
 
 # -- arrays -----------------------------------------------------------------------------------

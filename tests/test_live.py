@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 from netutil import free_udp_port  # noqa: E402
 from pymavlink.dialects.v20 import ardupilotmega as mav
+from scripted import write_scripted_scenario
 
 from mavid.live import LiveSession, tlog_record
 from mavid.logs import load
@@ -21,21 +22,8 @@ from mavid.model import SecondOrder
 
 def write_scenario(folder, duration: float, drop_time: float, event: bool, seed: int = 0):
     """Scripted sticks keep roll, pitch and throttle moving through the whole flight."""
-    rng = np.random.default_rng(seed)
-    rows = []
-    for axis in ("roll", "pitch", "throttle"):
-        t = 0.3
-        while t < duration:
-            rows.append((t, axis, rng.uniform(-0.3, 0.3)))
-            t += rng.uniform(0.8, 2.0)
-    rows.sort()
-    (folder / "prog.csv").write_text("t,channel,value\n" + "".join(
-        f"{t:.2f},{a},{v:.3f}\n" for t, a, v in rows))
-    sc = folder / "live.toml"
-    sc.write_text(f'name = "live-test"\nduration = {duration}\ndrop_time = {drop_time}\n'
-                  f"drop_event_in_log = {'true' if event else 'false'}\n"
-                  '[pilot]\nmode = "programme"\nprogramme = "prog.csv"\n')
-    return sc
+    return write_scripted_scenario(folder, "live-test", duration, drop_time, event, seed,
+                                   start=0.3, max_hold=2.0)
 
 
 def run_live_against_sitl(tmp_path, event: bool, duration: float = 40.0, drop: float = 20.0,
