@@ -23,7 +23,7 @@ DT = 0.005
 DURATION = 8.0
 OPERATORS = 20
 ATTEMPTS = 5
-SUBSTEPS = 1  # >1: operator and plant run faster than the recording (stick sampled, not held)
+SUBSTEPS = 1  # stick held over each recorded sample; >1: sampled from a faster stick
 
 
 @dataclass
@@ -50,9 +50,10 @@ def simulate_trial(plant: SecondOrder, params, rng: np.random.Generator, noise: 
                    ) -> PaperTrial:
     """One closed-loop attempt, recorded every dt [s].
 
-    The operator and the plant run `substeps` times faster than the recording, as the paper's
-    Simulink model runs its joystick and continuous plant: the recorded stick is sampled, not
-    held over the recording step. The operator sees the clean response; the log gets the noise.
+    substeps = 1: the joystick is read and held at the recording rate (a fixed-step simulator
+    at dt), so the log's u[k] is exactly what the plant saw over [t_k, t_k+1). substeps > 1:
+    operator and plant run that many times faster and the log samples the moving stick. The
+    operator sees the clean response; the log gets the noise.
     """
     h = dt / substeps
     operator = Operator(params, h, rng)
@@ -80,7 +81,7 @@ def simulate_trial(plant: SecondOrder, params, rng: np.random.Generator, noise: 
 
 
 def paper_trials(trials: int = OPERATORS * len(ZETAS) * ATTEMPTS, noise: float = 0.0,
-                 seed: int = 0) -> Iterator[PaperTrial]:
+                 seed: int = 0, substeps: int = SUBSTEPS) -> Iterator[PaperTrial]:
     """The experiment's trials, interleaved over damping ratios so any prefix is balanced."""
     rng_ops = np.random.default_rng(seed)
     ops = [random_operator(rng_ops) for _ in range(OPERATORS)]
@@ -89,6 +90,6 @@ def paper_trials(trials: int = OPERATORS * len(ZETAS) * ATTEMPTS, noise: float =
         if count >= trials:
             return
         rng = np.random.default_rng([seed, o, a, int(z * 100)])
-        tr = simulate_trial(SecondOrder(T_TRUE, z), ops[o], rng, noise)
+        tr = simulate_trial(SecondOrder(T_TRUE, z), ops[o], rng, noise, substeps=substeps)
         tr.operator, tr.attempt = o, a
         yield tr

@@ -56,26 +56,18 @@ def discretise(A: np.ndarray, B: np.ndarray, h: float) -> tuple[np.ndarray, np.n
                   float(A[1, 1]) * h)
     b0, b1 = float(B[0]), float(B[1])
     if max(abs(a) + abs(b), abs(c) + abs(d)) < 0.05:
-        # Small steps: the closed forms below cancel; G = h sum (Ah)^n/(n+1)!,
-        # H = h sum (Ah)^n/(n+2)! converge to rounding in 9 terms.
-        t11, t12, t21, t22 = 1.0, 0.0, 0.0, 1.0  # (Ah)^n / n!
-        g11 = g12 = g21 = g22 = 0.0
-        k11 = k12 = k21 = k22 = 0.0
+        # Small steps: the closed forms below cancel; Gamma = h sum (Ah)^n B/(n+1)!,
+        # Gamma_ramp = h sum (Ah)^n B/(n+2)! converge to rounding in 9 terms.
+        w0, w1 = b0, b1  # (Ah)^n B / n!
+        g0 = g1 = k0 = k1 = 0.0
         for n in range(9):
             f, q = 1.0 / (n + 1), 1.0 / ((n + 1) * (n + 2))
-            g11 += t11 * f
-            g12 += t12 * f
-            g21 += t21 * f
-            g22 += t22 * f
-            k11 += t11 * q
-            k12 += t12 * q
-            k21 += t21 * q
-            k22 += t22 * q
-            t11, t12, t21, t22 = ((t11 * a + t12 * c) * f, (t11 * b + t12 * d) * f,
-                                  (t21 * a + t22 * c) * f, (t21 * b + t22 * d) * f)
-        gam = np.array([h * (g11 * b0 + g12 * b1), h * (g21 * b0 + g22 * b1)])
-        ramp = np.array([h * (k11 * b0 + k12 * b1), h * (k21 * b0 + k22 * b1)])
-        return phi, gam, ramp
+            g0 += w0 * f
+            g1 += w1 * f
+            k0 += w0 * q
+            k1 += w1 * q
+            w0, w1 = (a * w0 + b * w1) * f, (c * w0 + d * w1) * f
+        return phi, np.array([h * g0, h * g1]), np.array([h * k0, h * k1])
     # G = A^-1 (Phi - I) = integral of e^(A s) ds over [0, h]; H h = A^-1 (G - h I)
     det = (a * d - b * c) / (h * h)
     i11, i12, i21, i22 = d / h / det, -b / h / det, -c / h / det, a / h / det

@@ -2,8 +2,10 @@
 
 The operator sees the error e = r - y after a reaction delay, applies lead/integral
 compensation (the crossover-model adaptation to a second-order plant) plus remnant (coloured
-noise), which the neuromuscular lag then smooths; the joystick saturates at +-1 and quantises
-(10-bit axes, like the paper's Logitech Extreme 3D Pro). All times in seconds, stick in -1..1.
+noise), which the neuromuscular lag and the limb's inertia then smooth (the stick moves
+continuously: a hand cannot jump the gimbal in one sample); the joystick saturates at +-1
+and quantises (10-bit axes, like the paper's Logitech Extreme 3D Pro). All times in seconds,
+stick in -1..1.
 """
 
 from __future__ import annotations
@@ -19,7 +21,8 @@ import numpy as np
 class OperatorParams:
     """gain [stick/unit error], lead [s], integral [1/s], reaction delay [s], neuromuscular lag [s],
     remnant: std of the stick noise [stick units] with bandwidth remnant_bw [rad/s];
-    levels: joystick quantisation levels over -1..1 (0 = none)."""
+    levels: joystick quantisation levels over -1..1 (0 = none); limb_lag [s]: the arm and
+    stick inertia, a second lag after the neuromuscular one (0 = none)."""
 
     gain: float = 1.2
     lead: float = 0.25
@@ -29,6 +32,7 @@ class OperatorParams:
     remnant: float = 0.01
     remnant_bw: float = 3.0
     levels: int = 1024
+    limb_lag: float = 0.04
 
 
 def random_operator(rng: np.random.Generator) -> OperatorParams:
@@ -42,6 +46,7 @@ def random_operator(rng: np.random.Generator) -> OperatorParams:
         remnant=float(rng.uniform(0.003, 0.015)),
         remnant_bw=float(rng.uniform(2.0, 5.0)),
         levels=1024,
+        limb_lag=float(rng.uniform(0.03, 0.06)),  # drawn last: earlier draws keep their values
     )
 
 
@@ -56,6 +61,7 @@ class Operator:
         self.rng = rng if rng is not None else np.random.default_rng(0)
         self._nd = max(0, int(round(params.reaction_delay / dt)))
         self._a_nm = math.exp(-dt / params.neuromuscular_lag) if params.neuromuscular_lag > 0 else 0
+        self._a_limb = math.exp(-dt / params.limb_lag) if params.limb_lag > 0 else 0.0
         self._a_rem = math.exp(-dt * params.remnant_bw)
         # Scales white noise so the AR(1) remnant has the requested standard deviation.
         self._rem_gain = params.remnant * math.sqrt(1 - self._a_rem**2)
@@ -66,6 +72,7 @@ class Operator:
         self._e_prev = 0.0
         self._integ = u0 / self.p.integral if self.p.integral > 0 else 0.0
         self._u_nm = u0
+        self._u_limb = u0
         self._rem = 0.0
         self.u = u0
 
@@ -81,7 +88,9 @@ class Operator:
         # Remnant enters with the command, so the limb's lag smooths it like real stick motion.
         cmd = p.gain * (e + p.lead * de) + p.integral * self._integ + self._rem
         self._u_nm = self._a_nm * self._u_nm + (1 - self._a_nm) * cmd
-        u = min(1.0, max(-1.0, self._u_nm))
+        # The lead on a stepped error is an impulse; with one lag it would still jump the stick.
+        self._u_limb = self._a_limb * self._u_limb + (1 - self._a_limb) * self._u_nm
+        u = min(1.0, max(-1.0, self._u_limb))
         if u in (1.0, -1.0):  # the hand stops at the gimbal limit: no wind-up
             self._integ -= e * self.dt
         if p.levels:

@@ -164,3 +164,15 @@ def test_unknown_method():
     t, u, y = base()
     with pytest.raises(ValueError, match="unknown method"):
         identify(t, u, y, method="magic")
+
+
+def test_kernel_is_built_where_a_compiler_exists():
+    """setup.py builds the C filter bank as an optional extension: with a compiler present
+    a silent build failure would only show as a 2x slower default method."""
+    import shutil
+
+    from mavid.identify import kernel
+
+    if not (shutil.which("cc") or shutil.which("gcc")):
+        pytest.skip("no C compiler on this machine")
+    assert kernel.available()

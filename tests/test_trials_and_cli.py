@@ -123,8 +123,13 @@ def test_bench_table2_cli_json(tmp_path):
                   "--save", str(tmp_path / "saved"))
     assert out.returncode == 0, out.stderr
     d = json.loads(out.stdout)
-    assert set(d["methods"]) == {"paper", "default", "oe"}
+    assert set(d["methods"]) == {"paper", "default", "oe", "default-numpy"}
     assert len(list((tmp_path / "saved").glob("*.txt"))) == 5
+    # The C kernel and the numpy reference path are the same estimator.
+    for z, row in d["methods"]["default"]["per_zeta"].items():
+        ref = d["methods"]["default-numpy"]["per_zeta"][z]
+        assert row["T_mean"] == pytest.approx(ref["T_mean"], rel=1e-9)
+        assert row["zeta_mean"] == pytest.approx(ref["zeta_mean"], rel=1e-9)
 
 
 def test_bench_rejects_bad_arguments():

@@ -15,12 +15,14 @@ from rich.table import Table
 
 from mavid.console import console as make_console
 from mavid.errors import MavidError
-from mavid.experiment import ATTEMPTS, OPERATORS, T_TRUE, ZETAS, paper_trials
-from mavid.identify import identify
+from mavid.experiment import ATTEMPTS, OPERATORS, SUBSTEPS, T_TRUE, ZETAS, paper_trials
+from mavid.identify import identify, kernel
 from mavid.trials import write_trial
 
 HELP = "reproduce the paper's Table 2 (500 operator trials) for paper/default/oe methods"
 METHODS = ("paper", "default", "oe")
+# default-numpy: the default method on its numpy/scipy reference path (no C kernel)
+BENCH_METHODS = METHODS + ("default-numpy",)
 PAPER_TABLE2 = {0.25: (0.5006, 0.249), 0.5: (0.5038, 0.511), 0.75: (0.5019, 0.7495),
                 1.0: (0.5025, 0.9955), 1.25: (0.5031, 1.2424)}
 
@@ -31,8 +33,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--noise", type=float, default=0.0,
                    help="output noise sigma as a fraction of the step amplitude (e.g. 0.01)")
     p.add_argument("--seed", type=int, default=0, help="random seed of operators and trials")
-    p.add_argument("--methods", default=",".join(METHODS),
-                   help="comma-separated methods to run (default paper,default,oe)")
+    p.add_argument("--methods", default=",".join(METHODS + ("default-numpy",)),
+                   help="comma-separated methods to run (default paper,default,oe,default-numpy;"
+                        " default-numpy is the default method without its C kernel)")
+    p.add_argument("--substeps", type=int, default=SUBSTEPS,
+                   help="operator/plant steps per recorded sample (default %(default)s: the "
+                        "stick held over each sample; 5: sampled from a 1 kHz stick)")
     p.add_argument("--save", metavar="DIR", help="also write the trials as text files")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
 
@@ -51,13 +57,14 @@ class MethodStats:
 
 
 def run_bench(trials: int, noise: float, seed: int, methods: list[str],
-              save: str | None = None, progress: bool = True) -> dict[str, MethodStats]:
+              save: str | None = None, progress: bool = True,
+              substeps: int = SUBSTEPS) -> dict[str, MethodStats]:
     stats = {m: MethodStats() for m in methods}
     if save:
         Path(save).mkdir(parents=True, exist_ok=True)
     console = make_console(stderr=True)
     with console.status("") as status:
-        for i, tr in enumerate(paper_trials(trials, noise, seed)):
+        for i, tr in enumerate(paper_trials(trials, noise, seed, substeps)):
             if progress:
                 status.update(f"table2: trial {i + 1}/{trials}")
             if save:
@@ -66,7 +73,11 @@ def run_bench(trials: int, noise: float, seed: int, methods: list[str],
             for m in methods:
                 t0 = time.perf_counter()
                 try:
-                    r = identify(tr.t, tr.u, tr.y, method=m, name=tr.name)
+                    if m == "default-numpy":
+                        with kernel.disabled():
+                            r = identify(tr.t, tr.u, tr.y, name=tr.name)
+                    else:
+                        r = identify(tr.t, tr.u, tr.y, method=m, name=tr.name)
                 except MavidError as exc:
                     stats[m].failures.append(f"{tr.name}: {exc}")
                     continue
@@ -134,22 +145,32 @@ def print_tables(summ: dict, noise: float, trials: int) -> None:
     console.print(e)
     if "default" in summ and "oe" in summ:
         d, o = summ["default"]["ms_per_trial"], summ["oe"]["ms_per_trial"]
-        console.print(f"default is {o / d:.1f}x faster per trial than the output-error fit")
+        how = "with its C kernel" if kernel.available() else "numpy path: kernel not built"
+        console.print(f"default ({how}) is {o / d:.1f}x faster per trial than the "
+                      "output-error fit")
+    if "default-numpy" in summ and "oe" in summ:
+        d, o = summ["default-numpy"]["ms_per_trial"], summ["oe"]["ms_per_trial"]
+        console.print(f"default on its numpy reference path is {o / d:.1f}x faster")
 
 
 def run(args: argparse.Namespace) -> int:
     methods = [m.strip() for m in args.methods.split(",") if m.strip()]
-    bad = [m for m in methods if m not in METHODS]
+    bad = [m for m in methods if m not in BENCH_METHODS]
     if bad:
-        raise MavidError(f"unknown method(s) {', '.join(bad)}; choose from {', '.join(METHODS)}")
+        raise MavidError(f"unknown method(s) {', '.join(bad)}; choose from "
+                         f"{', '.join(BENCH_METHODS)}")
+    if args.substeps < 1:
+        raise MavidError("--substeps must be >= 1")
     if args.trials < 1:
         raise MavidError("--trials must be >= 1")
     if not (0 <= args.noise < 1):
         raise MavidError("--noise is a fraction of the step amplitude, 0 <= noise < 1")
-    stats = run_bench(args.trials, args.noise, args.seed, methods, args.save)
+    stats = run_bench(args.trials, args.noise, args.seed, methods, args.save,
+                      substeps=args.substeps)
     summ = summary(stats)
     if args.json:
         json.dump({"trials": args.trials, "noise": args.noise, "seed": args.seed,
+                   "substeps": args.substeps, "kernel": kernel.available(),
                    "methods": summ}, sys.stdout, indent=1)
         print()
     else:

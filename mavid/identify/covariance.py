@@ -20,13 +20,20 @@ def correlation_inflation(r: np.ndarray, max_lag: int = 200) -> float:
     var = float(r @ r)
     if var == 0 or n < 4:
         return 1.0
-    f = np.fft.rfft(r, 2 * n)
-    acf = np.fft.irfft(f * np.conj(f))[: min(max_lag, n - 1) + 1] / var
+    last = min(max_lag, n - 1)
     total = 0.0
-    for rho in acf[1:]:
+    # White-ish residuals end the sum within a few lags: direct products are cheaper there.
+    for k in range(1, min(last, 16) + 1):
+        rho = float(r[k:] @ r[:-k]) / var
         if rho <= 0:
-            break
+            return max(1.0, 1.0 + 2.0 * total)
         total += rho
+    if last <= 16:
+        return max(1.0, 1.0 + 2.0 * total)
+    f = np.fft.rfft(r, 2 * n)
+    acf = np.fft.irfft(f * np.conj(f))[17 : last + 1] / var
+    stop = np.flatnonzero(acf <= 0)
+    total += float(np.sum(acf[: stop[0] if stop.size else acf.size]))
     return max(1.0, 1.0 + 2.0 * total)
 
 

@@ -97,7 +97,7 @@ def fit(t: np.ndarray, u: np.ndarray, y: np.ndarray, dt: float, sl: slice | None
         T_ci=interval(T, varT), zeta_ci=interval(zeta, varz), k_ci=(1.0, 1.0), delay_ci=(0.0, 0.0),
         fit_percent=nrmse_fit(y[seg], yhat), residual_rms=float(np.sqrt(np.mean(r * r))),
         n_samples=int(idx.size), method="paper", t_start=float(t[i0]), t_end=float(t[i1]),
-        t=t[seg], y=y[seg], y_model=yhat, u=u[seg],
+        t=t[seg], y=y[seg], y_model=yhat, u=u[seg], initial_state="none",
     )
     quality_warnings(res)
     return res

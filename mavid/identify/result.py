@@ -42,6 +42,9 @@ class Identification:
     t_end: float
     warnings: list[str] = field(default_factory=list)
     trustworthy: bool = True
+    # "rest": the window starts in equilibrium (selected by a score test, two fewer
+    # parameters); "estimated": the initial state was fitted; "none": not modelled (paper)
+    initial_state: str = "estimated"
     # Not serialised: the model response over the interval, for plots.
     t: np.ndarray | None = field(default=None, repr=False)
     y: np.ndarray | None = field(default=None, repr=False)
@@ -82,6 +85,7 @@ class Identification:
             "n_samples": int(self.n_samples),
             "t_start": f(self.t_start),
             "t_end": f(self.t_end),
+            "initial_state": self.initial_state,
             "trustworthy": bool(self.trustworthy),
             "warnings": list(self.warnings),
         }

@@ -18,7 +18,15 @@ from mavid.errors import IdentificationError
 from mavid.identify.covariance import Z95
 from mavid.identify.outcome import build
 from mavid.identify.result import Identification
-from mavid.identify.srivc import Fit, Problem, delay_start, initial_fit, oe_params, srivc
+from mavid.identify.srivc import (
+    Fit,
+    Problem,
+    delay_start,
+    initial_fit,
+    oe_params,
+    score_tests,
+    srivc,
+)
 
 
 def default_max_delay(prob: Problem, max_delay: float | None) -> float:
@@ -52,16 +60,24 @@ def fit(prob: Problem, t: np.ndarray, name: str, delay: float | None = None,
     # in T and zeta, a real one of a few samples still passes.
     z_keep = max(Z95, math.sqrt(math.log(prob.n)))
     if free:
-        # Forward selection: the no-delay model first; one SRIVC step with the delay column
-        # tests it (first order in the delay) before the joint iterations are paid for.
-        f0 = srivc(prob, Fit(f.theta.copy(), f.rss, 0.0), False, dmax, 0.0)
-        probe = prob.srivc_step(f0, True, dmax, dmax) if f0.converged else None
-        cov = probe.covariance() if probe is not None else None
-        if cov is not None and math.isfinite(cov[6, 6]) and \
-                abs(probe.delay) <= z_keep * math.sqrt(cov[6, 6]) and f0.theta[0] > 0:
-            var = _variances(f0)
-            var["delay"] = float(cov[6, 6])
-            return _result(prob, t, name, f0, var, True, dmax, warnings)
+        # Forward selection from the smallest model: at rest, no delay. One SRIVC step with
+        # the initial state and the delay column free tests both (first order in the delay)
+        # before any larger model's iterations are paid for.
+        g = srivc(prob, Fit(f.theta.copy(), f.rss, 0.0), False, dmax, 0.0, rest=True)
+        sc = score_tests(g) if g.converged and g.theta[0] > 0 else None
+        if sc is not None and sc[1] <= z_keep**2 and sc[0] <= 2 * math.log(prob.n):
+            return _result(prob, t, name, g, {**_variances(g), "delay": sc[2]}, True, dmax,
+                           warnings)
+        probe = _probe(prob, g, dmax, z_keep, True)
+        if probe is not None and probe[1]:
+            if probe[2]:
+                return _result(prob, t, name, g, {**_variances(g), "delay": probe[0]}, True,
+                               dmax, warnings)
+            g = srivc(prob, Fit(g.theta.copy(), g.rss, 0.0), False, dmax, 0.0)
+            probe = _probe(prob, g, dmax, z_keep, False)
+            if probe is not None and probe[1]:
+                return _result(prob, t, name, g, {**_variances(g), "delay": probe[0]}, True,
+                               dmax, warnings)
         f = delay_start(prob, f, dmax)
     f = srivc(prob, f, free, dmax, max_step=2 * prob.dt)
     var = _variances(f)
@@ -73,7 +89,62 @@ def fit(prob: Problem, t: np.ndarray, name: str, delay: float | None = None,
         if g.converged and g.theta[0] > 0:
             f, var = g, _variances(g)
             var["delay"] = delay_ci_var
+    f, rest = _prefer_rest(prob, f, dmax)
+    if rest:
+        var = {**_variances(f), "delay": var["delay"]}
     return _result(prob, t, name, f, var, free, dmax, warnings)
+
+
+def _probe(prob: Problem, f: Fit, dmax: float, z_keep: float,
+           rest: bool) -> tuple[float, bool, bool] | None:
+    """(delay variance, delay insignificant, at rest) by single SRIVC steps from f (the delay
+    tested in f's own model, the rest in the model with a free initial state), or None when
+    f is no usable model."""
+    if not (f.converged and f.theta[0] > 0):
+        return None
+    p = prob.srivc_step(f, True, dmax, dmax, rest)
+    cov = p.covariance() if p is not None else None
+    if cov is None or not math.isfinite(cov[6, 6]):
+        return None
+    at_rest = False
+    if rest:
+        q = prob.srivc_step(f, False, dmax, dmax)
+        chi2 = rest_statistic(prob, q) if q is not None else math.nan
+        at_rest = math.isfinite(chi2) and chi2 <= 2 * math.log(prob.n)
+    return (float(cov[6, 6]), abs(p.delay - f.delay) <= z_keep * math.sqrt(cov[6, 6]), at_rest)
+
+
+def rest_statistic(prob: Problem, f: Fit) -> float:
+    """Chi-square (2 dof) of the fit's initial state against rest in equilibrium
+    (dy/dt(0) = 0, y(0) = k u_before + bias); nan when the covariance is unknown."""
+    c = f.covariance()
+    p1, p2, k, b, c0, c1 = f.theta
+    if c is None or not p1 > 0:
+        return math.nan
+    ub = prob.u_before(f.delay)
+    # ydot0 = c0/p1 - p2 c1/p1^2 and y0 - k ub - b = c1/p1 - k ub - b, over [p1, p2, k, b, c0, c1]
+    G = np.array([[-c0 / p1**2 + 2 * p2 * c1 / p1**3, -c1 / p1**2, 0, 0, 1 / p1, -p2 / p1**2],
+                  [-c1 / p1**2, 0, -ub, -1, 0, 1 / p1]])
+    g = np.array([c0 / p1 - p2 * c1 / p1**2, c1 / p1 - k * ub - b])
+    S = G @ c[:6, :6] @ G.T
+    try:
+        return float(g @ np.linalg.solve(S, g))
+    except np.linalg.LinAlgError:
+        return math.nan
+
+
+def _prefer_rest(prob: Problem, f: Fit, dmax: float) -> tuple[Fit, bool]:
+    """Backward elimination of the initial state: a window that starts at rest (the usual
+    trial: the step comes after a quiet lead-in) gives T and zeta with two fewer nuisance
+    parameters. BIC-like threshold 2 ln N for the two dropped parameters. The delay is kept."""
+    chi2 = rest_statistic(prob, f)
+    if not (math.isfinite(chi2) and chi2 <= 2 * math.log(prob.n)):
+        return f, False
+    g = srivc(prob, Fit(f.theta.copy(), f.rss, f.delay), False, dmax, 0.0, max_iter=8,
+              rest=True)
+    if not (g.converged and g.theta[0] > 0):
+        return f, False
+    return g, True
 
 
 def _result(prob: Problem, t: np.ndarray, name: str, f: Fit, var: dict[str, float],
@@ -88,4 +159,6 @@ def _result(prob: Problem, t: np.ndarray, name: str, f: Fit, var: dict[str, floa
                                   "(the response is not second-order-like or not excited)")
     T, zeta, k, b, e0, e1 = oe_params(f.theta)
     x = np.array([T, zeta, k, b, f.delay, e0, e1])
-    return build(prob, t, x, var, "default", free, warnings)
+    res = build(prob, t, x, var, "default", free, warnings)
+    res.initial_state = "rest" if f.rest else "estimated"
+    return res

@@ -21,6 +21,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy import linalg
 
+from mavid import lti2
+from mavid.identify import kernel
 from mavid.identify.covariance import correlation_inflation
 from mavid.identify.linsolve import solve_small
 from mavid.identify.svf import Prefilter, fir
@@ -39,6 +41,9 @@ class Fit:
     cov_parts: tuple | None = field(default=None, repr=False)
     cost: float | None = None  # output error of this iterate, once known
     prefilter: Prefilter | None = field(default=None, repr=False)  # stage 1's filter
+    rest: bool = False  # the initial state is equilibrium, not fitted
+    # At-rest fits: the left-out columns (F delta, sF delta, sF u_d) with X, Z, residual
+    score_parts: tuple | None = field(default=None, repr=False)
 
     def covariance(self) -> np.ndarray | None:
         """SRIVC covariance of [p1, p2, k, bias, c0, c1, delay] (None before any SRIVC step)."""
@@ -52,10 +57,12 @@ def solve_sums(Z: np.ndarray, X: np.ndarray, target: np.ndarray,
     LAPACK solves it (fast); reference=True uses the matrix-free elimination the C core
     mirrors (mavid.identify.linsolve), which the tests compare it with. None when singular.
     """
-    scale = np.sqrt(np.sum(X * X, axis=0))
+    if not reference and kernel.available():
+        return kernel.solve_sums(Z, X, target)
+    scale = np.sqrt(np.einsum("ij,ij->j", X, X))
     scale[scale == 0] = 1.0
-    Xs, Zs = X / scale, Z / scale
-    M, v = Zs.T @ Xs, Zs.T @ target
+    # Scaling the sums, not the n x p columns: the same numbers to rounding, less traffic.
+    M, v = (Z.T @ X) / np.outer(scale, scale), (Z.T @ target) / scale
     if reference:
         sol = solve_small(M.tolist(), v.tolist())
         return None if sol is None else np.asarray(sol) / scale
@@ -81,6 +88,9 @@ class Problem:
         self.y = y_full[start : start + n]
         self.u = u_full[start : start + n]
         self._key: Prefilter | None = None
+        self.compiled = kernel.available()  # False: the numpy reference path
+        self._kcols = kernel.Columns(self.y) if self.compiled else None
+        self._kstep = kernel.SrivcStep(self.y) if self.compiled else None
 
     def _ycols(self, pf: Prefilter) -> tuple[np.ndarray, np.ndarray]:
         if self._key is not pf:
@@ -91,13 +101,32 @@ class Problem:
             self._key = pf
         return self._cols, self._target
 
+    def columns7(self, pf: Prefilter, delay: float) -> tuple[np.ndarray, np.ndarray]:
+        """Regressors X (n x 7) and the target F y; the seventh column is s F u_d, the
+        delay-sensitivity column. Callers may change X; it and the target stay valid only
+        until the next call (the compiled path reuses its buffers)."""
+        if self.compiled:
+            v, frac = pf.delayed_input(self.u_full, self.start, self.n, delay, self.dt)
+            return self._kcols(pf.kernel_coef(frac), v)
+        cols, target = self._ycols(pf)
+        X = np.empty((self.n, 7))
+        X[:, :6] = cols
+        X[:, 2], X[:, 6] = pf.zoh(self.u_full, self.start, self.n, delay)
+        return X, target
+
     def columns(self, pf: Prefilter, delay: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Regressors X (n x 6), target F y, and s F u_d (the delay-sensitivity column)."""
-        cols, target = self._ycols(pf)
-        uf0, uf1 = pf.zoh(self.u_full, self.start, self.n, delay)
-        X = cols.copy()
-        X[:, 2] = uf0
-        return X, target, uf1
+        X, target = self.columns7(pf, delay)
+        return X[:, :6], target, X[:, 6]
+
+    def foh(self, pf: Prefilter, v: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(F v, s F v, s^2 F v) of a linearly interpolated signal."""
+        return kernel.foh(pf.kernel_coef(0.0), v) if self.compiled else pf.foh(v)
+
+    def u_before(self, delay: float) -> float:
+        """The input acting just before the window at this delay (u[0] before the record)."""
+        m = int(math.floor(max(delay, -self.dt) / self.dt + 1e-9))
+        return float(self.u_full[min(max(self.start - m - 1, 0), self.u_full.size - 1)])
 
     def ls(self, pf: Prefilter, delay: float) -> Fit | None:
         X, target, _ = self.columns(pf, delay)
@@ -113,60 +142,151 @@ class Problem:
         return simulate_window(self, T, zeta, k, delay, b, (e0, e1))
 
     def srivc_step(self, fit: Fit, free_delay: bool, max_step: float,
-                   dmax: float) -> Fit | None:
-        """One SRIVC iteration: prefilter 1/A, instruments from the model output."""
+                   dmax: float, rest: bool = False) -> Fit | None:
+        """One SRIVC iteration: prefilter 1/A, instruments from the model output.
+
+        rest=True: the window starts at rest in equilibrium (dy/dt = 0, y = y_eq = k u_before
+        + bias), so the initial state is no free parameter. The regression then runs on
+        deviations from the current iterate's equilibrium (u - u_before, y - y_eq), where the
+        only initial-state term, b'(F + p2 F + p1 sF) of a step, comes with the small residual
+        level b' and vanishes at convergence (the delay stays fixed)."""
         theta, delay = fit.theta, fit.delay
         pf, exact = stable_prefilter(theta[0], theta[1], self.dt)
         if pf is None:
             return None
-        X, target, uf1 = self.columns(pf, delay)
-        if exact:
+        if self.compiled:
+            return self._compiled_step(fit, pf, exact, free_delay, max_step, dmax, rest)
+        X7, target = self.columns7(pf, delay)
+        X, uf1 = X7[:, :6], X7[:, 6]
+        level = 0.0
+        if rest:
+            ub = self.u_before(delay)
+            level = theta[2] * ub + theta[3]
+            f1, g0, g1 = X[:, 3].copy(), X[:, 4].copy(), X[:, 5].copy()  # F1, sF1, s^2F1
+            target = target - level * f1
+            X[:, 0] += level * g1
+            X[:, 1] += level * g0
+            X[:, 2] -= ub * f1
+            X[:, 3] = f1 + theta[1] * g0 + theta[0] * g1
+            X[:, 4:] = 0.0
+            uf1 -= ub * g0  # sF (u - u_before)
+            theta = np.array([theta[0], theta[1], theta[2], theta[3],
+                              theta[1] * level, theta[0] * level])
+        if exact and rest:
+            xhat = X[:, 2] * theta[2]  # deviation from the level; b' = 0 at this iterate
+        elif exact:
             # With F = 1/A the filtered regressors already hold the model output:
             # x_hat = (k u_d + bias + initial-state terms)/A, no simulation needed.
             xhat = X[:, 2:6] @ theta[2:6]
         else:
-            xhat = self.model_output(theta, delay)
-        e = self.y - xhat
+            xhat = self.model_output(theta, delay) - level
+        e = self.y - level - xhat
         fit.cost = float(e @ e) if np.isfinite(e).all() else math.inf  # of the input iterate
-        xf0, xf1, xf2 = pf.foh(xhat)
+        xf0, xf1, xf2 = self.foh(pf, xhat)
+        # Which of [p1, p2, k, bias, c0, c1, delay] each column estimates.
+        where = [0, 1, 2, 3] if rest else [0, 1, 2, 3, 4, 5]
+        if free_delay:
+            where.append(6)
+        X = X7[:, where]
         Z = X.copy()
         Z[:, 0], Z[:, 1] = -xf2, -xf1
-        if free_delay:
-            X = np.column_stack([X, uf1])
-            Z = np.column_stack([Z, uf1])
         th = solve_sums(Z, X, target)
         if th is None:
             return None
         r = target - X @ th
+        W = np.column_stack([g0, g1, uf1]) if rest else None
+        return self._finish(th, X, Z, r, W, where, rest, level, ub if rest else 0.0, delay,
+                            free_delay, max_step, dmax)
+
+
+    def _compiled_step(self, fit: Fit, pf: Prefilter, exact: bool, free_delay: bool,
+                       max_step: float, dmax: float, rest: bool) -> Fit | None:
+        """srivc_step's body in one call of the C kernel (the numpy body is the reference)."""
+        theta, delay = fit.theta, fit.delay
+        ub = self.u_before(delay) if rest else 0.0
+        level = theta[2] * ub + theta[3] if rest else 0.0
+        if rest:
+            theta = np.array([theta[0], theta[1], theta[2], theta[3],
+                              theta[1] * level, theta[0] * level])
+        xsim = None if exact else self.model_output(theta, delay)
+        v, frac = pf.delayed_input(self.u_full, self.start, self.n, delay, self.dt)
+        th, fit.cost, X, Z, r, W = self._kstep(pf.kernel_coef(frac), v, theta, rest, ub, xsim,
+                                               free_delay)
+        if th is None:
+            return None
+        where = ([0, 1, 2, 3] if rest else [0, 1, 2, 3, 4, 5]) + ([6] if free_delay else [])
+        return self._finish(th, X, Z, r, W, where, rest, level, ub, delay, free_delay,
+                            max_step, dmax)
+
+    def _finish(self, th: np.ndarray, X: np.ndarray, Z: np.ndarray, r: np.ndarray,
+                W: np.ndarray | None, where: list[int], rest: bool, level: float, ub: float,
+                delay: float, free_delay: bool, max_step: float, dmax: float) -> Fit:
+        """The Fit of one solved SRIVC step (six-parameter form, delay moved by its column)."""
+        eta = th[-1] if free_delay else 0.0
+        if rest:  # back to the six-parameter form, the initial state implied by equilibrium
+            y0 = level + th[3]
+            th = np.array([th[0], th[1], th[2], y0 - th[2] * ub, th[1] * y0, th[0] * y0])
         new_delay = delay
         if free_delay:
             k = th[2]
-            step = -th[6] / k if k != 0 else 0.0
+            step = -eta / k if k != 0 else 0.0
             new_delay = min(max(delay + max(-max_step, min(max_step, step)), -self.dt), dmax)
-        out = Fit(th[:6], float(r @ r), new_delay)
-        out.cov_parts = (Z, r, free_delay, th)
+        out = Fit(th[:6], float(r @ r), new_delay, rest=rest)
+        out.cov_parts = (Z, r, where, th[2])
+        if rest and not free_delay and W is not None:
+            out.score_parts = (W, X, Z, r)
         return out
 
 
-def _covariance(Z: np.ndarray, r: np.ndarray, free_delay: bool, th: np.ndarray) -> np.ndarray:
-    """SRIVC covariance sigma^2 (Zhat^T Zhat)^-1 over [p1, p2, k, bias, c0, c1, delay]."""
+def _covariance(Z: np.ndarray, r: np.ndarray, where: list[int], k: float) -> np.ndarray:
+    """SRIVC covariance sigma^2 (Zhat^T Zhat)^-1 over [p1, p2, k, bias, c0, c1, delay];
+    Z's columns estimate the entries `where` (the others were not free: variance 0)."""
     n, p = Z.shape
     s2 = float(r @ r) / max(n - p, 1) * correlation_inflation(r)
-    scale = np.sqrt(np.sum(Z * Z, axis=0))
+    scale = np.sqrt(np.einsum("ij,ij->j", Z, Z))
     scale[scale == 0] = 1.0
-    Zs = Z / scale
     try:
-        P = np.linalg.inv(Zs.T @ Zs) / np.outer(scale, scale) * s2
+        P = np.linalg.inv((Z.T @ Z) / np.outer(scale, scale)) / np.outer(scale, scale) * s2
     except np.linalg.LinAlgError:
         return np.full((7, 7), math.nan)
     cov = np.zeros((7, 7))
-    cov[:p, :p] = P
-    if free_delay:  # delay = -eta / k at eta = 0
-        k = th[2]
+    cov[np.ix_(where, where)] = P
+    if 6 in where:  # delay = -eta / k at eta = 0
         J = np.eye(7)
         J[6, 6] = -1.0 / k if k != 0 else math.nan
         cov = J @ cov @ J.T
     return cov
+
+
+def score_tests(f: Fit) -> tuple[float, float, float] | None:
+    """Score (Lagrange-multiplier) statistics of an at-rest, no-delay SRIVC fit against its
+    larger models, from its own last step: (free initial state, chi-square 2 dof; delay,
+    1 dof; the delay's variance in the model that frees it). None without the parts. No
+    refit is needed to test either."""
+    if f.score_parts is None:
+        return None
+    W, X, Z, r = f.score_parts
+    n, p = X.shape
+    rr = float(r @ r)
+    inflation = correlation_inflation(r)
+    # Exact data: residuals at rounding level test nothing, the smallest model fits already.
+    floor = 1e-20 * float(np.mean(X[:, 2] ** 2) + rr / n)
+    out = []
+    try:
+        # Var(W^T r) = s2 Wp^T Wp, Wp = W - Z (X^T Z)^-1 X^T W (r = target - X theta, Z^T r = 0)
+        Wp = W - Z @ np.linalg.solve(X.T @ Z, X.T @ W)
+        g = W.T @ r
+        for cols in ([0, 1], [2]):
+            G = Wp[:, cols].T @ Wp[:, cols]
+            explained = float(g[cols] @ np.linalg.solve(G, g[cols]))
+            # The noise variance of the larger model: a wrong small model's misfit is no noise.
+            s2 = max((rr - explained) / max(n - p - len(cols), 1) * inflation, floor)
+            out.append(explained / s2)
+    except np.linalg.LinAlgError:
+        return None
+    k = f.theta[2]
+    var_delay = s2 / float(Wp[:, 2] @ Wp[:, 2]) / k**2 if k != 0 else math.nan
+    return out[0], out[1], var_delay
 
 
 def oe_params(theta: np.ndarray) -> tuple[float, float, float, float, float, float]:
@@ -203,6 +323,14 @@ def simulate_window(prob: Problem, T: float, zeta: float, k: float, delay: float
         mm, frac = mm + 1, 0.0
     idx = np.clip(np.arange(prob.start - mm - 1, prob.start - mm + prob.n), 0,
                   prob.u_full.size - 1)
+    if prob.compiled:  # the same recursion as model.response, in one call
+        A = np.array([[0.0, 1.0], [-1.0 / T**2, -2.0 * zeta / T]])
+        B = np.array([0.0, k / T**2])
+        tau = frac * dt
+        phi = lti2.expm2(A, dt)
+        phi_a, gam_a, _ = lti2.discretise(A, B, dt - tau)
+        g_b = phi_a @ lti2.discretise(A, B, tau)[1] if tau > 0 else np.zeros(2)
+        return kernel.simulate(phi, g_b, gam_a, prob.u_full[idx[:-1]], x0) + bias
     return response(T, zeta, k, frac * dt, bias, prob.u_full[idx[1:]], dt, x0,
                     prob.u_full[idx[0]])
 
@@ -214,7 +342,8 @@ def initial_fit(prob: Problem, dmax: float, free_delay: bool, delay: float = 0.0
     whole-sample delay up to dmax is tried at once (batched normal equations)."""
     dt = prob.dt
     lo, hi = 4.0 / (prob.n * dt), math.pi / dt / 8
-    bands = list(np.geomspace(lo, hi, max(2, int(math.log(hi / lo) / math.log(6)) + 1)))
+    m = max(2, int(math.log(hi / lo) / math.log(6)) + 1)
+    bands = [lo * (hi / lo) ** (i / (m - 1)) for i in range(m)]
     best: tuple[float, Fit, Prefilter] | None = None
     d0 = delay if not free_delay else min(dmax, 0.1 * dmax + dt)
     for lam in bands:
@@ -309,7 +438,7 @@ def output_cost(prob: Problem, fit: Fit) -> float:
 
 
 def srivc(prob: Problem, start: Fit, free_delay: bool, dmax: float, max_step: float,
-          max_iter: int = 40, tol: float = 1e-6) -> Fit:
+          max_iter: int = 40, tol: float = 1e-6, rest: bool = False) -> Fit:
     """SRIVC iterations from `start` until theta and the delay settle.
 
     SRIVC is not a descent method, so every iterate's output error is checked (each step
@@ -321,7 +450,7 @@ def srivc(prob: Problem, start: Fit, free_delay: bool, dmax: float, max_step: fl
     cur = start
     best: Fit | None = None
     for it in range(1, max_iter + 1):
-        nxt = prob.srivc_step(cur, free_delay, max_step, dmax)  # sets cur.cost
+        nxt = prob.srivc_step(cur, free_delay, max_step, dmax, rest)  # sets cur.cost
         if it > 1 and cur.cost is not None:
             if best is None or cur.cost <= best.cost + floor:
                 best = cur

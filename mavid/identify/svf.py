@@ -13,6 +13,8 @@ recursive part once for many columns (one lfilter call) and each state is then a
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 from scipy import signal
 
@@ -39,15 +41,51 @@ class Prefilter:
         self.A = np.array([[0.0, 1.0], [-1.0 / d2, -d1 / d2]])
         self.B = np.array([0.0, 1.0 / d2])
         self.phi, self.gam, self.gam_ramp = lti2.discretise(self.A, self.B, dt)
-        _, self.den = lti2.state_tf(self.phi, self.gam)
-        self.taps_zoh = self._taps(self.gam, None)
-        self.taps_foh = self._taps(self.gam - self.gam_ramp, self.gam_ramp)
-        self.taps_free = self._taps(self.phi @ self.B, None)
         self._delay_taps: dict[float, Taps] = {}
         self._next: dict[float, np.ndarray] = {}
+        self._coef: dict[float, np.ndarray] = {}
         self._basis: tuple[int, np.ndarray, np.ndarray] | None = None
-        K = np.column_stack([self.B, self.phi @ self.B])
-        self._kinv = lti2.inv2(K)
+
+    # The numpy path's taps, built on first use (the compiled kernel needs none of them).
+    @functools.cached_property
+    def den(self) -> np.ndarray:
+        return lti2.state_tf(self.phi, self.gam)[1]
+
+    @functools.cached_property
+    def taps_zoh(self) -> Taps:
+        return self._taps(self.gam, None)
+
+    @functools.cached_property
+    def taps_foh(self) -> Taps:
+        return self._taps(self.gam - self.gam_ramp, self.gam_ramp)
+
+    @functools.cached_property
+    def taps_free(self) -> Taps:
+        return self._taps(self.phi @ self.B, None)
+
+    @functools.cached_property
+    def _kinv(self) -> np.ndarray:
+        return lti2.inv2(np.column_stack([self.B, self.phi @ self.B]))
+
+    def _held(self, frac: float) -> tuple[np.ndarray, np.ndarray]:
+        """Input vectors (on u[n-m-1], on u[n-m]) of a held input delayed by frac of a step."""
+        if frac == 0.0:
+            return np.zeros(2), self.gam
+        tau = frac * self.dt
+        phi_a, g_next, _ = lti2.discretise(self.A, self.B, self.dt - tau)
+        _, gam_b, _ = lti2.discretise(self.A, self.B, tau)
+        # u[n-m-1] acts for the first tau of the step, u[n-m] for the rest.
+        return phi_a @ gam_b, g_next
+
+    def kernel_coef(self, frac: float) -> np.ndarray:
+        """The compiled kernel's coefficient vector (mavid.identify.kernel) for a fraction."""
+        c = self._coef.get(frac)
+        if c is None:
+            g_now, g_next = self._held(frac)
+            c = np.concatenate([self.phi.ravel(), self.gam, self.gam_ramp, self.B,
+                                [self.d1, self.d2], g_now, g_next])
+            self._coef[frac] = c
+        return c
 
     @classmethod
     def critically_damped(cls, bandwidth: float, dt: float) -> Prefilter:
@@ -66,14 +104,7 @@ class Prefilter:
         """Taps for a held input delayed by a fraction `frac` of a step, applied to u[n-m-1],
         and the input vector of the v[n+1] term (for the start correction)."""
         if frac not in self._delay_taps:
-            if frac == 0.0:
-                g_now, g_next = np.zeros(2), self.gam
-            else:
-                tau = frac * self.dt
-                phi_a, g_next, _ = lti2.discretise(self.A, self.B, self.dt - tau)
-                _, gam_b, _ = lti2.discretise(self.A, self.B, tau)
-                # u[n-m-1] acts for the first tau of the step, u[n-m] for the rest.
-                g_now = phi_a @ gam_b
+            g_now, g_next = self._held(frac)
             self._delay_taps[frac] = self._taps(g_now, g_next)
             self._next[frac] = g_next
         return self._delay_taps[frac], self._next[frac]

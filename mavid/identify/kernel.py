@@ -1,0 +1,171 @@
+"""The compiled state-variable-filter bank (mavid/identify/_svfkernel.c) through ctypes.
+
+Built with the package when a C compiler is present (setup.py, optional); without it, or with
+MAVID_NO_KERNEL=1 in the environment, the estimators use the numpy/scipy path in
+mavid.identify.svf, which stays the reference the tests compare the kernel with. The kernel
+exists for speed only (`mavid bench table2` measures both): the same recursions, one call per
+filter bank instead of a dozen numpy passes.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import ctypes
+import importlib.util
+import os
+from collections.abc import Iterator
+
+import numpy as np
+
+_DP = ctypes.c_void_p  # arrays go in as their data addresses (cheapest ctypes conversion)
+_lib: ctypes.CDLL | None = None
+_tried = False
+
+
+def _load() -> ctypes.CDLL | None:
+    global _lib, _tried
+    if _tried:
+        return _lib
+    _tried = True
+    spec = importlib.util.find_spec("mavid.identify._svfkernel")
+    if spec is None or not spec.origin:
+        return None
+    try:
+        lib = ctypes.CDLL(spec.origin)
+    except OSError:
+        return None
+    for fn in (lib.mavid_svf_foh, lib.mavid_svf_columns):
+        fn.restype = None
+    lib.mavid_svf_foh.argtypes = [ctypes.c_size_t, _DP, _DP, _DP, _DP, _DP]
+    lib.mavid_svf_columns.argtypes = [ctypes.c_size_t, _DP, _DP, _DP, _DP, _DP]
+    lib.mavid_solve_sums.restype = ctypes.c_int
+    lib.mavid_solve_sums.argtypes = [ctypes.c_size_t, ctypes.c_int, _DP, ctypes.c_ssize_t,
+                                     ctypes.c_ssize_t, _DP, ctypes.c_ssize_t, ctypes.c_ssize_t,
+                                     _DP, _DP]
+    lib.mavid_sim2.restype = None
+    lib.mavid_sim2.argtypes = [ctypes.c_size_t, _DP, _DP, _DP, _DP, ctypes.c_double,
+                               ctypes.c_double, _DP]
+    lib.mavid_srivc_step.restype = ctypes.c_int
+    lib.mavid_srivc_step.argtypes = [ctypes.c_size_t, _DP, _DP, _DP, _DP, ctypes.c_int,
+                                     ctypes.c_double, _DP, ctypes.c_int] + [_DP] * 11
+    if lib.mavid_svf_ncoef() != 16:
+        return None
+    _lib = lib
+    return lib
+
+
+_off = 0
+
+
+def available() -> bool:
+    """Whether the compiled kernel is built and not switched off (MAVID_NO_KERNEL=1 or
+    inside `disabled()`)."""
+    return not _off and os.environ.get("MAVID_NO_KERNEL", "") in ("", "0") and \
+        _load() is not None
+
+
+@contextlib.contextmanager
+def disabled() -> Iterator[None]:
+    """Run the numpy reference path inside the block (benchmarks and tests compare both)."""
+    global _off
+    _off += 1
+    try:
+        yield
+    finally:
+        _off -= 1
+
+
+def _p(a: np.ndarray) -> int:
+    return a.ctypes.data
+
+
+def _vec(a: np.ndarray) -> np.ndarray:
+    return np.ascontiguousarray(a, dtype=np.float64)
+
+
+def foh(coef: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(F v, s F v, s^2 F v) of the linearly interpolated v (coef: Prefilter.kernel_coef)."""
+    v = _vec(v)
+    n = v.size
+    out = np.empty((3, n))
+    _lib.mavid_svf_foh(n, _p(coef), _p(v), _p(out[0]), _p(out[1]), _p(out[2]))
+    return out[0], out[1], out[2]
+
+
+class Columns:
+    """Buffers for the regressors of one response y, reused call after call (a result is
+    valid until the next call)."""
+
+    def __init__(self, y: np.ndarray):
+        self.y = _vec(y)
+        self.n = self.y.size
+        self.X = np.empty((7, self.n))
+        self.target = np.empty(self.n)
+        self._ptrs = (_p(self.y), _p(self.X), _p(self.target))
+
+    def __call__(self, coef: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Regressors (n x 7: -s^2Fy, -sFy, F u_d, F 1, F delta, sF delta, sF u_d) and F y;
+        v = the delayed input sequence of Prefilter.delayed_input, coef for its fraction."""
+        v = _vec(v)
+        py, px, pt = self._ptrs
+        _lib.mavid_svf_columns(self.n, _p(coef), py, _p(v), px, pt)
+        return self.X.T, self.target
+
+
+def columns(coef: np.ndarray, y: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Columns(y)(coef, v) with fresh buffers."""
+    return Columns(y)(coef, v)
+
+
+def solve_sums(Z: np.ndarray, X: np.ndarray, target: np.ndarray) -> np.ndarray | None:
+    """srivc.solve_sums in one call (same scaling and pivot rule); None when singular."""
+    n, p = X.shape
+    if Z.shape != X.shape or not 1 <= p <= 8 or Z.dtype != np.float64 or X.dtype != np.float64:
+        raise ValueError("solve_sums needs two float64 n x p arrays, p <= 8")
+    target = _vec(target)
+    theta = np.empty(p)
+    zr, zc = (s // 8 for s in Z.strides)
+    xr, xc = (s // 8 for s in X.strides)
+    rc = _lib.mavid_solve_sums(n, p, _p(Z), zr, zc, _p(X), xr, xc, _p(target), _p(theta))
+    return theta if rc == 0 else None
+
+
+def simulate(phi: np.ndarray, g_now: np.ndarray, g_next: np.ndarray, v: np.ndarray,
+             x0: tuple[float, float]) -> np.ndarray:
+    """First state of x[k+1] = phi x[k] + g_now v[k] + g_next v[k+1], x[0] = x0."""
+    v = _vec(v)
+    phi, g_now, g_next = _vec(phi), _vec(g_now), _vec(g_next)
+    y = np.empty(v.size)
+    _lib.mavid_sim2(v.size, _p(phi), _p(g_now), _p(g_next), _p(v), float(x0[0]), float(x0[1]),
+                    _p(y))
+    return y
+
+
+class SrivcStep:
+    """Workspace for mavid_srivc_step over one response y (see Problem.srivc_step)."""
+
+    def __init__(self, y: np.ndarray):
+        self.y = _vec(y)
+        n = self.n = self.y.size
+        self.X7 = np.empty((7, n))
+        self.work = np.empty((5, n))  # target, xhat, f0, f1, f2
+        self._fixed = (_p(self.y), _p(self.X7)) + tuple(_p(w) for w in self.work)
+
+    def __call__(self, coef: np.ndarray, v: np.ndarray, theta: np.ndarray, rest: bool,
+                 ub: float, xsim: np.ndarray | None, free_delay: bool):
+        """(th, cost, X n x p, Z n x p, r, left-out columns n x 3); th is None when the sums
+        are singular. X, Z, r are fresh arrays; the left-out columns (F delta, sF delta,
+        sF u_d) a copy."""
+        v = _vec(v)
+        theta = _vec(theta)
+        xs = _vec(xsim) if xsim is not None else None
+        n = self.n
+        Xs, Zs, r = np.empty((7, n)), np.empty((7, n)), np.empty(n)
+        th, cost = np.empty(7), np.empty(1)
+        py, px7, pt, pxh, pf0, pf1, pf2 = self._fixed
+        p = _lib.mavid_srivc_step(n, _p(coef), py, _p(v), _p(theta), int(rest), float(ub),
+                                  _p(xs) if xs is not None else None, int(free_delay), px7, pt,
+                                  pxh, pf0, pf1, pf2, _p(Xs), _p(Zs), _p(r), _p(th), _p(cost))
+        if p < 0:
+            return None, float(cost[0]), None, None, None, None
+        return th[:p], float(cost[0]), Xs[:p].T, Zs[:p].T, r, self.X7[4:7].T.copy()
