@@ -148,9 +148,13 @@ class SecondOrder:
 
 def response(T: float, zeta: float, k: float, delay: float, bias: float, u: np.ndarray,
              dt: float, x0: tuple[float, float] | None = None,
-             u_before: float | None = None) -> np.ndarray:
+             u_before: float | None = None, hold: str = "zoh",
+             u_after: float | None = None) -> np.ndarray:
     """SecondOrder.simulate without parameter checks (estimators pass through zeta < 0 and
-    delays in [-dt, 0), where u[n+1] is what acts at the end of step n)."""
+    delays in [-dt, 0), where u[n+1] is what acts at the end of step n).
+
+    hold="foh": u is linear between its samples (u_after: the sample after the last one,
+    which a delay's fraction reaches into; default the last one)."""
     u = np.asarray(u, dtype=float)
     n = u.size
     if n == 0:
@@ -163,14 +167,14 @@ def response(T: float, zeta: float, k: float, delay: float, bias: float, u: np.n
     if frac > 1 - 1e-9:  # round-off at an exact multiple
         m, frac = m + 1, 0.0
     ub = u[0] if u_before is None else float(u_before)
-    pad = np.concatenate([np.full(m + 1, ub), u, u[-1:]])
-    tau = frac * dt
+    ua = u[-1] if u_after is None else float(u_after)
+    pad = np.concatenate([np.full(m + 1, ub), u, [ua, ua]])
     phi = lti2.expm2(A, dt)
-    phi_a, gam_a, _ = lti2.discretise(A, B, dt - tau)
-    y = lti2.run(phi, gam_a, pad[1 : n + 1], state=0)  # u[n - m] acts after the switch
-    if tau > 0:
-        _, gam_b, _ = lti2.discretise(A, B, tau)
-        y += lti2.run(phi, phi_a @ gam_b, pad[:n], state=0)  # u[n - m - 1] before it
+    y = np.zeros(n)
+    # x[k+1] = phi x[k] + c0 pad[k] + c1 pad[k+1] + c2 pad[k+2]: u[k - m - 1] is pad[k]
+    for j, c in enumerate(lti2.input_vectors(A, B, dt, frac, hold)):
+        if c[0] != 0 or c[1] != 0:
+            y += lti2.run(phi, c, pad[j : j + n], state=0)
     if x0 is not None and (x0[0] != 0 or x0[1] != 0):
         y += lti2.free(phi, np.asarray(x0, dtype=float), n, state=0)
     return y + bias

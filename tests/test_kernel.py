@@ -118,3 +118,45 @@ def test_window_at_rest_is_fitted_without_initial_state():
         assert r.T == pytest.approx(0.5, rel=0.01) and r.zeta == pytest.approx(0.6, rel=0.02)
         assert r.T_ci[0] <= 0.5 <= r.T_ci[1]
     assert at_rest.to_dict()["initial_state"] == "rest"
+
+
+def _foh_truth(truth: SecondOrder, u: np.ndarray, sub: int = 200) -> np.ndarray:
+    """The response to u interpolated linearly, by a held input at sub x the rate."""
+    n = u.size
+    fine = np.interp(np.arange((n - 1) * sub + 1) / sub, np.arange(n), u)
+    y = SecondOrder(truth.T, truth.zeta, truth.k, truth.delay, truth.bias).simulate(
+        fine, DT / sub)
+    return y[::sub]
+
+
+def test_first_order_hold_response_is_the_interpolated_input():
+    from mavid.model import response
+
+    n = 400
+    u = np.sin(np.arange(n) * 0.07) + _excited(n, 3) * 0.2
+    truth = SecondOrder(0.2, 0.4, k=1.5, delay=0.3 * DT + 2 * DT)
+    ref = _foh_truth(truth, u)
+    y = response(0.2, 0.4, 1.5, truth.delay, 0.0, u, DT, hold="foh")
+    assert np.max(np.abs(y - ref)) < 1e-4 * np.max(np.abs(ref))  # the fine grid's own error
+    held = response(0.2, 0.4, 1.5, truth.delay, 0.0, u, DT)
+    assert np.max(np.abs(held - ref)) > 10 * np.max(np.abs(y - ref))
+
+
+@pytest.mark.parametrize("delay", [0.0, 0.0123])
+def test_sampled_stick_is_recovered_with_first_order_hold(delay):
+    from mavid.model import response
+
+    n = 2000
+    t = np.arange(n) * DT
+    rng = np.random.default_rng(4)
+    # a smooth stick: filtered steps, sampled (not held) by the log
+    u = np.convolve(_excited(n, 8), np.ones(20) / 20, mode="same") + 0.05 * np.sin(t * 3)
+    y = response(0.35, 0.55, 0.9, delay, 0.1, u, DT, hold="foh")
+    r = identify(t, u, y, input_hold="foh")
+    assert r.T == pytest.approx(0.35, rel=1e-6) and r.zeta == pytest.approx(0.55, rel=1e-6)
+    assert r.k == pytest.approx(0.9, rel=1e-6) and r.delay == pytest.approx(delay, abs=1e-6)
+    noisy = y + rng.normal(0, 1e-3, n)
+    with kernel.disabled():
+        ref = identify(t, u, noisy, input_hold="foh")
+    _same(identify(t, u, noisy, input_hold="foh"), ref, rel=1e-8)
+    assert ref.delay == pytest.approx(delay, abs=DT)

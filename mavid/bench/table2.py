@@ -38,7 +38,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         " default-numpy is the default method without its C kernel)")
     p.add_argument("--substeps", type=int, default=SUBSTEPS,
                    help="operator/plant steps per recorded sample (default %(default)s: the "
-                        "stick held over each sample; 5: sampled from a 1 kHz stick)")
+                        "stick held over each sample; 5: sampled from a 1 kHz stick, which the "
+                        "default and oe methods are then told: input_hold='foh')")
     p.add_argument("--save", metavar="DIR", help="also write the trials as text files")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
 
@@ -60,6 +61,8 @@ def run_bench(trials: int, noise: float, seed: int, methods: list[str],
               save: str | None = None, progress: bool = True,
               substeps: int = SUBSTEPS) -> dict[str, MethodStats]:
     stats = {m: MethodStats() for m in methods}
+    # What the recording is: the stick held at the log rate, or sampled from a faster one.
+    hold = "zoh" if substeps == 1 else "foh"
     if save:
         Path(save).mkdir(parents=True, exist_ok=True)
     console = make_console(stderr=True)
@@ -75,9 +78,10 @@ def run_bench(trials: int, noise: float, seed: int, methods: list[str],
                 try:
                     if m == "default-numpy":
                         with kernel.disabled():
-                            r = identify(tr.t, tr.u, tr.y, name=tr.name)
+                            r = identify(tr.t, tr.u, tr.y, name=tr.name, input_hold=hold)
                     else:
-                        r = identify(tr.t, tr.u, tr.y, method=m, name=tr.name)
+                        r = identify(tr.t, tr.u, tr.y, method=m, name=tr.name,
+                                     input_hold=hold)
                 except MavidError as exc:
                     stats[m].failures.append(f"{tr.name}: {exc}")
                     continue

@@ -11,7 +11,7 @@ from rich.table import Table
 
 from mavid.console import console as make_console
 from mavid.errors import MavidError
-from mavid.identify import METHODS, Identification, identify
+from mavid.identify import INPUT_HOLDS, METHODS, Identification, identify
 from mavid.trials import read_trial
 
 HELP = "identify a second-order model from three-column text trials (time, y, u)"
@@ -25,6 +25,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--t1", type=float, help="end of the analysis interval [s]")
     p.add_argument("--delay", type=float, help="fix the delay [s] instead of estimating it")
     p.add_argument("--max-delay", type=float, help="delay search limit [s]")
+    p.add_argument("--input-hold", choices=INPUT_HOLDS, default="zoh",
+                   help="zoh: the logged stick is what the plant saw until the next sample "
+                        "(default); foh: the log samples a stick that moves smoothly in between")
     p.add_argument("--window", type=int, default=5,
                    help="paper method: moving-average length in samples (default 5)")
     p.add_argument("--json", action="store_true",
@@ -52,7 +55,7 @@ def run(args: argparse.Namespace) -> int:
             tr = read_trial(path)
             res = identify(tr.t, tr.u, tr.y, method=args.method, t0=args.t0, t1=args.t1,
                            delay=args.delay, max_delay=args.max_delay, window=args.window,
-                           name=path)
+                           name=path, input_hold=args.input_hold)
         except MavidError as exc:
             failures += 1
             msg = str(exc)

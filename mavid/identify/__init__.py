@@ -15,23 +15,32 @@ from mavid.identify.result import Identification, nrmse_fit
 from mavid.identify.srivc import Problem
 
 METHODS = ("default", "paper", "oe")
+INPUT_HOLDS = ("zoh", "foh")
 
-__all__ = ["METHODS", "Identification", "identify", "nrmse_fit"]
+__all__ = ["INPUT_HOLDS", "METHODS", "Identification", "identify", "nrmse_fit"]
 
 
 def identify(t, u, y, method: str = "default", t0: float | None = None, t1: float | None = None,
              *, delay: float | None = None, max_delay: float | None = None,
-             window: int = paper.DEFAULT_WINDOW, name: str = "data") -> Identification:
+             window: int = paper.DEFAULT_WINDOW, name: str = "data",
+             input_hold: str = "zoh") -> Identification:
     """Identify one channel from uniformly sampled time t [s], input u and response y.
 
     t0/t1 [s] bound the analysis interval (the paper method picks its transient itself when
     both are None). delay [s]: fix the delay instead of estimating it (default/oe);
     max_delay [s]: delay search limit (default min(0.5 s, 20 % of the interval)).
+    input_hold: "zoh" when u[k] is what the plant saw over [t_k, t_k+1) (a simulator or
+    controller that holds the stick at the log rate); "foh" when u[k] samples a stick that
+    moves smoothly between samples (a log of a faster loop, a resampled log): the model then
+    takes u linear between samples (default/oe).
     window: the paper method's moving-average length in samples. name: used in error messages.
     Raises DataError / IdentificationError with the reason when the data cannot give a model.
     """
     if method not in METHODS:
         raise ValueError(f"unknown method {method!r}; choose one of {', '.join(METHODS)}")
+    if input_hold not in INPUT_HOLDS:
+        raise ValueError(f"unknown input_hold {input_hold!r}; choose one of "
+                         f"{', '.join(INPUT_HOLDS)}")
     t, u, y, dt = as_signals(t, u, y, name)
     sl = interval_indices(t, t0, t1, name)
     require_excitation(u[sl], name)
@@ -40,7 +49,7 @@ def identify(t, u, y, method: str = "default", t0: float | None = None, t1: floa
     # Work on deviations from the interval means: large trims (altitude in m above sea level)
     # would otherwise swamp the bias column's conditioning.
     y0, u0 = float(np.mean(y[sl])), float(np.mean(u[sl]))
-    prob = Problem(u - u0, y - y0, sl.start, sl.stop - sl.start, dt)
+    prob = Problem(u - u0, y - y0, sl.start, sl.stop - sl.start, dt, input_hold)
     mod = robust if method == "default" else oe
     # Candidate models may blow up while the search runs; that is handled, not warned about.
     with np.errstate(over="ignore", invalid="ignore"):

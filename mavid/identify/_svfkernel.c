@@ -9,16 +9,20 @@
 #include <math.h>
 #include <stddef.h>
 
-/* coef layout: phi[4] (row-major), gam[2], ramp[2], B[2], d1, d2, u_now[2], u_next[2] */
-enum { PHI = 0, GAM = 4, RAMP = 6, BVEC = 8, D1 = 10, D2 = 11, UNOW = 12, UNEXT = 14,
-       NCOEF = 16 };
+/* coef layout: phi[4] (row-major), gam[2], ramp[2], B[2], d1, d2, then the input vectors
+ * u0[2], u1[2], u2[2] of x[k+1] = phi x[k] + u0 v[k] + u1 v[k+1] + u2 v[k+2] (the delayed
+ * input v[k] = u[k - m - 1]; u2 = 0 for a held input, see mavid.lti2.input_vectors) */
+enum { PHI = 0, GAM = 4, RAMP = 6, BVEC = 8, D1 = 10, D2 = 11, U0 = 12, U1 = 14, U2 = 16,
+       NCOEF = 18 };
 
 int mavid_svf_ncoef(void) { return NCOEF; }
 
-/* The states of x[k+1] = phi x[k] + g_now v[k] + g_next v[k+1] from x[0] = (x0, x1) into f0
- * and (unless NULL) f1. */
-static void run2(size_t n, const double *phi, const double *v, const double *g_now,
-                 const double *g_next, double x0, double x1, double *f0, double *f1)
+/* The states of x[k+1] = phi x[k] + u0 v[k] + u1 v[k+1] + u2 v[k+2] from x[0] = (x0, x1)
+ * into f0 and (unless NULL) f1; v holds nv samples (n or n + 1: u2 v[k+2] only where v has
+ * it, the held-input and interpolated-output filters have u2 = 0). */
+static void run3(size_t n, const double *phi, const double *v, size_t nv, const double *u0,
+                 const double *u1, const double *u2, double x0, double x1, double *f0,
+                 double *f1)
 {
     const double p11 = phi[0], p12 = phi[1], p21 = phi[2], p22 = phi[3];
     for (size_t k = 0; k < n; ++k) {
@@ -26,9 +30,9 @@ static void run2(size_t n, const double *phi, const double *v, const double *g_n
         if (f1)
             f1[k] = x1;
         if (k + 1 < n) {
-            const double a = v[k], b = v[k + 1];
-            const double n0 = p11 * x0 + p12 * x1 + g_now[0] * a + g_next[0] * b;
-            const double n1 = p21 * x0 + p22 * x1 + g_now[1] * a + g_next[1] * b;
+            const double a = v[k], b = v[k + 1], c = k + 2 < nv ? v[k + 2] : 0.0;
+            const double n0 = p11 * x0 + p12 * x1 + u0[0] * a + u1[0] * b + u2[0] * c;
+            const double n1 = p21 * x0 + p22 * x1 + u0[1] * a + u1[1] * b + u2[1] * c;
             x0 = n0;
             x1 = n1;
         }
@@ -39,8 +43,8 @@ static void run2(size_t n, const double *phi, const double *v, const double *g_n
 void mavid_svf_foh(size_t n, const double *c, const double *v, double *f0, double *f1,
                    double *f2)
 {
-    const double g_now[2] = {c[GAM] - c[RAMP], c[GAM + 1] - c[RAMP + 1]};
-    run2(n, c + PHI, v, g_now, c + RAMP, 0.0, 0.0, f0, f1);
+    const double g_now[2] = {c[GAM] - c[RAMP], c[GAM + 1] - c[RAMP + 1]}, none[2] = {0.0, 0.0};
+    run3(n, c + PHI, v, n, g_now, c + RAMP, none, 0.0, 0.0, f0, f1);
     const double d1 = c[D1], d2 = c[D2];
     for (size_t k = 0; k < n; ++k)
         f2[k] = (v[k] - f0[k] - d1 * f1[k]) / d2;
@@ -48,7 +52,7 @@ void mavid_svf_foh(size_t n, const double *c, const double *v, double *f0, doubl
 
 /* The regression's columns, each n long in X (7 x n, row-major):
  * -s^2 F y, -s F y, F u_d, F 1, F delta, s F delta, s F u_d; target = F y.
- * y: response, v: the delayed input u[k - m - 1] (u_now/u_next hold the fraction). */
+ * y: response, v: the delayed input u[k - m - 1], n + 1 samples. */
 void mavid_svf_columns(size_t n, const double *c, const double *y, const double *v,
                        double *X, double *target)
 {
@@ -59,7 +63,7 @@ void mavid_svf_columns(size_t n, const double *c, const double *y, const double 
         c0[k] = -c0[k];
         c1[k] = -c1[k];
     }
-    run2(n, c + PHI, v, c + UNOW, c + UNEXT, 0.0, 0.0, c2, c6);
+    run3(n, c + PHI, v, n + 1, c + U0, c + U1, c + U2, 0.0, 0.0, c2, c6);
     /* F 1: x[k+1] = phi x[k] + gam; F delta: x[k] = phi^k B */
     const double p11 = c[PHI], p12 = c[PHI + 1], p21 = c[PHI + 2], p22 = c[PHI + 3];
     double s0 = 0.0, s1 = 0.0, i0 = c[BVEC], i1 = c[BVEC + 1];
@@ -179,12 +183,12 @@ int mavid_solve_sums(size_t n, int p, const double *Z, ptrdiff_t zr, ptrdiff_t z
     return 0;
 }
 
-/* First state of x[k+1] = phi x[k] + g_now v[k] + g_next v[k+1] from x[0] = (x0, x1): the
- * model response of mavid.model.response (held input, fractional delay in g_now/g_next). */
-void mavid_sim2(size_t n, const double *phi, const double *g_now, const double *g_next,
-                const double *v, double x0, double x1, double *y)
+/* First state of x[k+1] = phi x[k] + u0 v[k] + u1 v[k+1] + u2 v[k+2] from x[0] = (x0, x1)
+ * (v: n + 1 samples): the model response of mavid.model.response. */
+void mavid_sim3(size_t n, const double *phi, const double *u0, const double *u1,
+                const double *u2, const double *v, double x0, double x1, double *y)
 {
-    run2(n, phi, v, g_now, g_next, x0, x1, y, NULL);
+    run3(n, phi, v, n + 1, u0, u1, u2, x0, x1, y, NULL);
 }
 
 /* One SRIVC iteration of mavid.identify.srivc.Problem.srivc_step (its numpy body is the

@@ -18,6 +18,7 @@ from collections.abc import Iterator
 import numpy as np
 
 _DP = ctypes.c_void_p  # arrays go in as their data addresses (cheapest ctypes conversion)
+NCOEF = 18  # Prefilter.kernel_coef's length: the C side checks it
 _lib: ctypes.CDLL | None = None
 _tried = False
 
@@ -42,13 +43,13 @@ def _load() -> ctypes.CDLL | None:
     lib.mavid_solve_sums.argtypes = [ctypes.c_size_t, ctypes.c_int, _DP, ctypes.c_ssize_t,
                                      ctypes.c_ssize_t, _DP, ctypes.c_ssize_t, ctypes.c_ssize_t,
                                      _DP, _DP]
-    lib.mavid_sim2.restype = None
-    lib.mavid_sim2.argtypes = [ctypes.c_size_t, _DP, _DP, _DP, _DP, ctypes.c_double,
+    lib.mavid_sim3.restype = None
+    lib.mavid_sim3.argtypes = [ctypes.c_size_t, _DP, _DP, _DP, _DP, _DP, ctypes.c_double,
                                ctypes.c_double, _DP]
     lib.mavid_srivc_step.restype = ctypes.c_int
     lib.mavid_srivc_step.argtypes = [ctypes.c_size_t, _DP, _DP, _DP, _DP, ctypes.c_int,
                                      ctypes.c_double, _DP, ctypes.c_int] + [_DP] * 11
-    if lib.mavid_svf_ncoef() != 16:
+    if lib.mavid_svf_ncoef() != NCOEF:
         return None
     _lib = lib
     return lib
@@ -105,8 +106,11 @@ class Columns:
 
     def __call__(self, coef: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Regressors (n x 7: -s^2Fy, -sFy, F u_d, F 1, F delta, sF delta, sF u_d) and F y;
-        v = the delayed input sequence of Prefilter.delayed_input, coef for its fraction."""
+        v = the delayed input of Prefilter.delayed_input (n + 1 samples), coef for its
+        fraction and hold."""
         v = _vec(v)
+        if v.size != self.n + 1:
+            raise ValueError("the delayed input needs n + 1 samples")
         py, px, pt = self._ptrs
         _lib.mavid_svf_columns(self.n, _p(coef), py, _p(v), px, pt)
         return self.X.T, self.target
@@ -130,14 +134,16 @@ def solve_sums(Z: np.ndarray, X: np.ndarray, target: np.ndarray) -> np.ndarray |
     return theta if rc == 0 else None
 
 
-def simulate(phi: np.ndarray, g_now: np.ndarray, g_next: np.ndarray, v: np.ndarray,
-             x0: tuple[float, float]) -> np.ndarray:
-    """First state of x[k+1] = phi x[k] + g_now v[k] + g_next v[k+1], x[0] = x0."""
+def simulate(phi: np.ndarray, vectors: tuple[np.ndarray, np.ndarray, np.ndarray],
+             v: np.ndarray, x0: tuple[float, float]) -> np.ndarray:
+    """First state of x[k+1] = phi x[k] + c0 v[k] + c1 v[k+1] + c2 v[k+2], x[0] = x0, over
+    v's first len(v) - 1 steps (vectors: mavid.lti2.input_vectors)."""
     v = _vec(v)
-    phi, g_now, g_next = _vec(phi), _vec(g_now), _vec(g_next)
-    y = np.empty(v.size)
-    _lib.mavid_sim2(v.size, _p(phi), _p(g_now), _p(g_next), _p(v), float(x0[0]), float(x0[1]),
-                    _p(y))
+    phi = _vec(phi)
+    c0, c1, c2 = (_vec(c) for c in vectors)
+    y = np.empty(v.size - 1)
+    _lib.mavid_sim3(y.size, _p(phi), _p(c0), _p(c1), _p(c2), _p(v), float(x0[0]),
+                    float(x0[1]), _p(y))
     return y
 
 
@@ -157,15 +163,21 @@ class SrivcStep:
         are singular. X, Z, r are fresh arrays; the left-out columns (F delta, sF delta,
         sF u_d) a copy."""
         v = _vec(v)
+        if v.size != self.n + 1:
+            raise ValueError("the delayed input needs n + 1 samples")
         theta = _vec(theta)
         xs = _vec(xsim) if xsim is not None else None
         n = self.n
-        Xs, Zs, r = np.empty((7, n)), np.empty((7, n)), np.empty(n)
-        th, cost = np.empty(7), np.empty(1)
+        # One fresh block for what the caller keeps: Xs, Zs (7 x n each), r, th, cost.
+        block = np.empty(15 * n + 8)
+        base = _p(block)
+        Xs, Zs = block[: 7 * n].reshape(7, n), block[7 * n : 14 * n].reshape(7, n)
+        r, th, cost = block[14 * n : 15 * n], block[15 * n : 15 * n + 7], block[15 * n + 7 :]
         py, px7, pt, pxh, pf0, pf1, pf2 = self._fixed
         p = _lib.mavid_srivc_step(n, _p(coef), py, _p(v), _p(theta), int(rest), float(ub),
                                   _p(xs) if xs is not None else None, int(free_delay), px7, pt,
-                                  pxh, pf0, pf1, pf2, _p(Xs), _p(Zs), _p(r), _p(th), _p(cost))
+                                  pxh, pf0, pf1, pf2, base, base + 56 * n, base + 112 * n,
+                                  base + 120 * n, base + 120 * n + 56)
         if p < 0:
             return None, float(cost[0]), None, None, None, None
         return th[:p], float(cost[0]), Xs[:p].T, Zs[:p].T, r, self.X7[4:7].T.copy()

@@ -25,7 +25,7 @@ from mavid import lti2
 from mavid.identify import kernel
 from mavid.identify.covariance import correlation_inflation
 from mavid.identify.linsolve import solve_small
-from mavid.identify.svf import Prefilter, fir
+from mavid.identify.svf import Prefilter, fir, window
 from mavid.model import response
 
 
@@ -42,12 +42,20 @@ class Fit:
     cost: float | None = None  # output error of this iterate, once known
     prefilter: Prefilter | None = field(default=None, repr=False)  # stage 1's filter
     rest: bool = False  # the initial state is equilibrium, not fitted
+    _inflation: float | None = field(default=None, repr=False)
     # At-rest fits: the left-out columns (F delta, sF delta, sF u_d) with X, Z, residual
     score_parts: tuple | None = field(default=None, repr=False)
 
     def covariance(self) -> np.ndarray | None:
         """SRIVC covariance of [p1, p2, k, bias, c0, c1, delay] (None before any SRIVC step)."""
-        return None if self.cov_parts is None else _covariance(*self.cov_parts)
+        return None if self.cov_parts is None else _covariance(*self.cov_parts,
+                                                              self.inflation())
+
+    def inflation(self) -> float:
+        """Variance inflation of this step's coloured residual (computed once)."""
+        if self._inflation is None:
+            self._inflation = correlation_inflation(self.cov_parts[1])
+        return self._inflation
 
 
 def solve_sums(Z: np.ndarray, X: np.ndarray, target: np.ndarray,
@@ -83,8 +91,10 @@ def solve_sums(Z: np.ndarray, X: np.ndarray, target: np.ndarray,
 class Problem:
     """One analysis interval: samples [start, start+n) of the full arrays, step dt [s]."""
 
-    def __init__(self, u_full: np.ndarray, y_full: np.ndarray, start: int, n: int, dt: float):
-        self.u_full, self.start, self.n, self.dt = u_full, start, n, dt
+    def __init__(self, u_full: np.ndarray, y_full: np.ndarray, start: int, n: int, dt: float,
+                 hold: str = "zoh"):
+        """hold: the input's intersample behaviour, "zoh" (held) or "foh" (linear)."""
+        self.u_full, self.start, self.n, self.dt, self.hold = u_full, start, n, dt, hold
         self.y = y_full[start : start + n]
         self.u = u_full[start : start + n]
         self._key: Prefilter | None = None
@@ -106,12 +116,12 @@ class Problem:
         delay-sensitivity column. Callers may change X; it and the target stay valid only
         until the next call (the compiled path reuses its buffers)."""
         if self.compiled:
-            v, frac = pf.delayed_input(self.u_full, self.start, self.n, delay, self.dt)
-            return self._kcols(pf.kernel_coef(frac), v)
+            v, frac = pf.delayed_input(self.u_full, self.start, self.n, delay, self.dt, 1)
+            return self._kcols(pf.kernel_coef(frac, self.hold), v)
         cols, target = self._ycols(pf)
         X = np.empty((self.n, 7))
         X[:, :6] = cols
-        X[:, 2], X[:, 6] = pf.zoh(self.u_full, self.start, self.n, delay)
+        X[:, 2], X[:, 6] = pf.input_filtered(self.u_full, self.start, self.n, delay, self.hold)
         return X, target
 
     def columns(self, pf: Prefilter, delay: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -209,9 +219,9 @@ class Problem:
             theta = np.array([theta[0], theta[1], theta[2], theta[3],
                               theta[1] * level, theta[0] * level])
         xsim = None if exact else self.model_output(theta, delay)
-        v, frac = pf.delayed_input(self.u_full, self.start, self.n, delay, self.dt)
-        th, fit.cost, X, Z, r, W = self._kstep(pf.kernel_coef(frac), v, theta, rest, ub, xsim,
-                                               free_delay)
+        v, frac = pf.delayed_input(self.u_full, self.start, self.n, delay, self.dt, 1)
+        th, fit.cost, X, Z, r, W = self._kstep(pf.kernel_coef(frac, self.hold), v, theta, rest,
+                                               ub, xsim, free_delay)
         if th is None:
             return None
         where = ([0, 1, 2, 3] if rest else [0, 1, 2, 3, 4, 5]) + ([6] if free_delay else [])
@@ -238,11 +248,12 @@ class Problem:
         return out
 
 
-def _covariance(Z: np.ndarray, r: np.ndarray, where: list[int], k: float) -> np.ndarray:
+def _covariance(Z: np.ndarray, r: np.ndarray, where: list[int], k: float,
+                inflation: float) -> np.ndarray:
     """SRIVC covariance sigma^2 (Zhat^T Zhat)^-1 over [p1, p2, k, bias, c0, c1, delay];
     Z's columns estimate the entries `where` (the others were not free: variance 0)."""
     n, p = Z.shape
-    s2 = float(r @ r) / max(n - p, 1) * correlation_inflation(r)
+    s2 = float(r @ r) / max(n - p, 1) * inflation
     scale = np.sqrt(np.einsum("ij,ij->j", Z, Z))
     scale[scale == 0] = 1.0
     try:
@@ -268,7 +279,7 @@ def score_tests(f: Fit) -> tuple[float, float, float] | None:
     W, X, Z, r = f.score_parts
     n, p = X.shape
     rr = float(r @ r)
-    inflation = correlation_inflation(r)
+    inflation = f.inflation()
     # Exact data: residuals at rounding level test nothing, the smallest model fits already.
     floor = 1e-20 * float(np.mean(X[:, 2] ** 2) + rr / n)
     out = []
@@ -321,18 +332,14 @@ def simulate_window(prob: Problem, T: float, zeta: float, k: float, delay: float
     mm = int(mm)
     if frac > 1 - 1e-9:
         mm, frac = mm + 1, 0.0
-    idx = np.clip(np.arange(prob.start - mm - 1, prob.start - mm + prob.n), 0,
-                  prob.u_full.size - 1)
+    v = window(prob.u_full, prob.start - mm - 1, prob.start - mm + prob.n)
     if prob.compiled:  # the same recursion as model.response, in one call
         A = np.array([[0.0, 1.0], [-1.0 / T**2, -2.0 * zeta / T]])
         B = np.array([0.0, k / T**2])
-        tau = frac * dt
-        phi = lti2.expm2(A, dt)
-        phi_a, gam_a, _ = lti2.discretise(A, B, dt - tau)
-        g_b = phi_a @ lti2.discretise(A, B, tau)[1] if tau > 0 else np.zeros(2)
-        return kernel.simulate(phi, g_b, gam_a, prob.u_full[idx[:-1]], x0) + bias
-    return response(T, zeta, k, frac * dt, bias, prob.u_full[idx[1:]], dt, x0,
-                    prob.u_full[idx[0]])
+        vec = lti2.input_vectors(A, B, dt, frac, prob.hold)
+        return kernel.simulate(lti2.expm2(A, dt), vec, v, x0) + bias
+    nxt = window(prob.u_full, prob.start - mm + prob.n, prob.start - mm + prob.n + 1)[0]
+    return response(T, zeta, k, frac * dt, bias, v[1:], dt, x0, v[0], prob.hold, nxt)
 
 
 def initial_fit(prob: Problem, dmax: float, free_delay: bool, delay: float = 0.0) -> Fit | None:

@@ -23,6 +23,13 @@ from mavid import lti2
 Taps = tuple[np.ndarray, np.ndarray]
 
 
+def window(v: np.ndarray, a: int, b: int) -> np.ndarray:
+    """v[a:b] with the first value held before the start and the last after the end."""
+    if a >= 0 and b <= v.size:
+        return v[a:b]
+    return v[np.clip(np.arange(a, b), 0, v.size - 1)]
+
+
 def fir(w: np.ndarray, taps: np.ndarray) -> np.ndarray:
     """taps[0] w[n] + taps[1] w[n-1] + taps[2] w[n-2] (zero before the start)."""
     out = taps[0] * w
@@ -69,22 +76,17 @@ class Prefilter:
 
     def _held(self, frac: float) -> tuple[np.ndarray, np.ndarray]:
         """Input vectors (on u[n-m-1], on u[n-m]) of a held input delayed by frac of a step."""
-        if frac == 0.0:
-            return np.zeros(2), self.gam
-        tau = frac * self.dt
-        phi_a, g_next, _ = lti2.discretise(self.A, self.B, self.dt - tau)
-        _, gam_b, _ = lti2.discretise(self.A, self.B, tau)
-        # u[n-m-1] acts for the first tau of the step, u[n-m] for the rest.
-        return phi_a @ gam_b, g_next
+        return lti2.input_vectors(self.A, self.B, self.dt, frac)[:2]
 
-    def kernel_coef(self, frac: float) -> np.ndarray:
-        """The compiled kernel's coefficient vector (mavid.identify.kernel) for a fraction."""
-        c = self._coef.get(frac)
+    def kernel_coef(self, frac: float, hold: str = "zoh") -> np.ndarray:
+        """The compiled kernel's coefficient vector (mavid.identify.kernel) for a fraction
+        and the input's intersample behaviour."""
+        c = self._coef.get((frac, hold))
         if c is None:
-            g_now, g_next = self._held(frac)
             c = np.concatenate([self.phi.ravel(), self.gam, self.gam_ramp, self.B,
-                                [self.d1, self.d2], g_now, g_next])
-            self._coef[frac] = c
+                                [self.d1, self.d2],
+                                *lti2.input_vectors(self.A, self.B, self.dt, frac, hold)])
+            self._coef[(frac, hold)] = c
         return c
 
     @classmethod
@@ -141,14 +143,24 @@ class Prefilter:
 
     @staticmethod
     def delayed_input(u_full: np.ndarray, start: int, n: int, delay: float,
-                      dt: float) -> tuple[np.ndarray, float]:
-        """u[n - m - 1] over the window (u[0] held before the record) and the step fraction."""
+                      dt: float, extra: int = 0) -> tuple[np.ndarray, float]:
+        """u[n - m - 1] over the window and `extra` samples past it (u[0] held before the
+        record, the last sample after it) and the step fraction."""
         m, frac = divmod(max(delay, -dt) / dt, 1.0)
         m = int(m)
         if frac > 1 - 1e-9:
             m, frac = m + 1, 0.0
-        idx = np.clip(np.arange(start - m - 1, start + n - m - 1), 0, u_full.size - 1)
-        return u_full[idx], frac
+        return window(u_full, start - m - 1, start + n - m - 1 + extra), frac
+
+    def input_filtered(self, u_full: np.ndarray, start: int, n: int, delay: float,
+                       hold: str) -> tuple[np.ndarray, np.ndarray]:
+        """(F u_d, s F u_d) for a held ("zoh") or linearly interpolated ("foh") input."""
+        if hold == "zoh":
+            return self.zoh(u_full, start, n, delay)
+        v, frac = self.delayed_input(u_full, start, n, delay, self.dt, extra=2)
+        x = sum(lti2.run(self.phi, c, v[j : j + n])
+                for j, c in enumerate(lti2.input_vectors(self.A, self.B, self.dt, frac, hold)))
+        return x[:, 0], x[:, 1]
 
     def zoh(self, u_full: np.ndarray, start: int, n: int,
             delay: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
