@@ -86,6 +86,24 @@ def test_identify_json_contract(trial_files, tmp_path):
     assert "Traceback" not in out.stderr
 
 
+def test_identify_input_hold_option(tmp_path):
+    """A trial of a stick sampled from a 1 kHz simulation, told as such (--input-hold foh)."""
+    tr = next(paper_trials(1, substeps=5))
+    p = tmp_path / "sampled.txt"
+    write_trial(p, tr.t, tr.y, tr.u)
+    rows = {}
+    for hold in ("zoh", "foh"):
+        out = run_cli("identify", "--json", "--input-hold", hold, str(p))
+        assert out.returncode == 0, out.stderr
+        rows[hold] = json.loads(out.stdout)
+    assert rows["foh"]["initial_state"] in ("rest", "estimated")
+    assert abs(rows["foh"]["T"] - 0.5) < 0.005 and abs(rows["zoh"]["T"] - 0.5) < 0.005
+    # The held-input model sees a sampled stick about half a step early.
+    assert rows["zoh"]["delay"] < rows["foh"]["delay"]
+    bad = run_cli("identify", "--input-hold", "cubic", str(p))
+    assert bad.returncode == 2 and "input-hold" in bad.stderr
+
+
 def test_identify_table_and_paper_method(trial_files):
     p, _ = trial_files[0]
     out = run_cli("identify", "--method", "paper", "--t0", "0.5", "--t1", "5", str(p))
