@@ -160,3 +160,19 @@ def test_sampled_stick_is_recovered_with_first_order_hold(delay):
         ref = identify(t, u, noisy, input_hold="foh")
     _same(identify(t, u, noisy, input_hold="foh"), ref, rel=1e-8)
     assert ref.delay == pytest.approx(delay, abs=DT)
+
+
+def test_coloured_misfit_does_not_hide_a_moving_start():
+    """A drifting disturbance makes the residual look like strongly coloured noise, which the
+    score test forgives; the BIC guard on the output error still refuses the at-rest model
+    for a window that starts moving."""
+    dt, n = 0.02, 400
+    t = np.arange(n) * dt
+    u = np.zeros(n)
+    u[100:], u[250:] = 0.4, -0.3
+    truth = SecondOrder(0.6, 0.5, k=2.0)
+    for seed in (0, 2):
+        rng = np.random.default_rng(seed)
+        drift = np.cumsum(rng.normal(0, 0.02, n))
+        y = truth.simulate(u, dt, x0=(0.6, -1.0)) + drift + rng.normal(0, 0.01, n)
+        assert identify(t, u, y).initial_state == "estimated"

@@ -24,6 +24,7 @@ from mavid.identify.srivc import (
     delay_start,
     initial_fit,
     oe_params,
+    output_cost,
     score_tests,
     srivc,
 )
@@ -64,16 +65,29 @@ def fit(prob: Problem, t: np.ndarray, name: str, delay: float | None = None,
         # the initial state and the delay column free tests both (first order in the delay)
         # before any larger model's iterations are paid for.
         g = srivc(prob, Fit(f.theta.copy(), f.rss, 0.0), False, dmax, 0.0, rest=True)
-        sc = score_tests(g) if g.converged and g.theta[0] > 0 else None
-        if sc is not None and sc[1] <= z_keep**2 and sc[0] <= 2 * math.log(prob.n):
-            return _result(prob, t, name, g, {**_variances(g), "delay": sc[2]}, True, dmax,
+        usable = g.converged and g.theta[0] > 0
+        sc = score_tests(g) if usable else None
+        if sc is not None:
+            at_rest, no_delay, dvar = sc[0] <= 2 * math.log(prob.n), sc[1] <= z_keep**2, sc[2]
+        else:
+            probe = _probe(prob, g, dmax, z_keep, True) if usable else None
+            at_rest, no_delay, dvar = (probe[2], probe[1], probe[0]) if probe else (
+                False, True, math.nan)
+        free_fit = None
+        if at_rest and no_delay and _fit_percent(prob, g) < GOOD_FIT:
+            # Real data: a poor model's misfit looks like strongly coloured noise, which the
+            # tests forgive. Only keep the smaller model if BIC on the output error agrees.
+            free_fit = srivc(prob, Fit(f.theta.copy(), f.rss, 0.0), False, dmax, 0.0)
+            if free_fit.converged and free_fit.theta[0] > 0 and \
+                    _bic(prob, free_fit, 6) < _bic(prob, g, 4):
+                at_rest = False
+        if at_rest and no_delay:
+            return _result(prob, t, name, g, {**_variances(g), "delay": dvar}, True, dmax,
                            warnings)
-        probe = _probe(prob, g, dmax, z_keep, True)
-        if probe is not None and probe[1]:
-            if probe[2]:
-                return _result(prob, t, name, g, {**_variances(g), "delay": probe[0]}, True,
-                               dmax, warnings)
-            g = srivc(prob, Fit(g.theta.copy(), g.rss, 0.0), False, dmax, 0.0)
+        if no_delay:
+            # Not at rest: the free initial state, no delay, from stage 1 (not from the
+            # at-rest fit: that one answered another question).
+            g = free_fit or srivc(prob, Fit(f.theta.copy(), f.rss, 0.0), False, dmax, 0.0)
             probe = _probe(prob, g, dmax, z_keep, False)
             if probe is not None and probe[1]:
                 return _result(prob, t, name, g, {**_variances(g), "delay": probe[0]}, True,
@@ -93,6 +107,25 @@ def fit(prob: Problem, t: np.ndarray, name: str, delay: float | None = None,
     if rest:
         var = {**_variances(f), "delay": var["delay"]}
     return _result(prob, t, name, f, var, free, dmax, warnings)
+
+
+# Below this NRMSE fit (%) an at-rest model must also win on BIC against the free state.
+GOOD_FIT = 90.0
+
+
+def _fit_percent(prob: Problem, f: Fit) -> float:
+    """NRMSE fit (%) of f's re-simulated output on the interval (signals are mean-removed)."""
+    den = float(prob.y @ prob.y)
+    cost = output_cost(prob, f)
+    return 100.0 * (1.0 - math.sqrt(cost / den)) if den > 0 and math.isfinite(cost) else -math.inf
+
+
+def _bic(prob: Problem, f: Fit, p: int) -> float:
+    """n ln(output error / n) + p ln n."""
+    cost = output_cost(prob, f)
+    n = prob.n
+    return n * math.log(max(cost, 1e-300) / n) + p * math.log(n) if math.isfinite(cost) \
+        else math.inf
 
 
 def _probe(prob: Problem, f: Fit, dmax: float, z_keep: float,
@@ -144,6 +177,8 @@ def _prefer_rest(prob: Problem, f: Fit, dmax: float) -> tuple[Fit, bool]:
               rest=True)
     if not (g.converged and g.theta[0] > 0):
         return f, False
+    if _fit_percent(prob, g) < GOOD_FIT and _bic(prob, g, 4) > _bic(prob, f, 6):
+        return f, False  # a poor fit: the smaller model must also win on BIC (see fit)
     return g, True
 
 
