@@ -71,7 +71,7 @@ def config_params(config: OnlineConfig, rcond: float) -> np.ndarray:
     """The mavid_params numbers of an OnlineConfig (warmup None -> -1 = 6/bandwidth)."""
     return np.array([config.bandwidth, config.forgetting_time, config.excitation,
                      config.excitation_time, -1.0 if config.warmup is None else config.warmup,
-                     config.min_info, config.max_rel_ci, rcond, getattr(config, "delay", 0.0)],
+                     config.min_info, config.max_rel_ci, rcond, config.delay, config.noise_var],
                     dtype=np.float64)
 
 

@@ -23,8 +23,8 @@ SRIVC); the bias is smallest with the bandwidth near 0.5/T, the transport delay 
 measurement-noise variance given (`noise_var`: a bias-compensated read-out that subtracts the
 filter's exact response to white noise from the sums). On the SITL payload-drop flight the
 online T and zeta then land within ~1 % of the batch estimate on roll, pitch, altitude and
-forward velocity (tests/test_online_bias.py). The C core (firmware_module) mirrors the
-noise_var = 0 read-out; the compensation is a read-out-only term it can add without state.
+forward velocity (tests/test_online_bias.py). The C core (firmware_module) mirrors both
+read-outs (mavid_params.noise_var); the compensation needs no state.
 """
 
 from __future__ import annotations

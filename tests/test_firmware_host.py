@@ -184,20 +184,40 @@ def test_double_build_mirrors_python_exactly(libd, recordings):
         _compare(name, c_rows, py_rows, {"T": 1e-9, "k": 1e-9, "zeta": 1e-9})
 
 
-def test_configured_delay_is_mirrored(lib, libd, recordings):
-    """OnlineConfig.delay (first-order F u(t - d) = F u - d sF u) in both builds."""
-    cfg = OnlineConfig(delay=0.06)
+def _mirrored(lib, libd, recordings, config_for) -> None:
+    """Both builds against mavid.online with config_for(y) on the first five recordings."""
     for name, t, u, y in recordings[:5]:
+        cfg = config_for(y)
         t_us = firmware.to_us(t, EPOCH_US)
         read = _read_points(t.size)
         py_rows = firmware.python_reference(t_us, u, y, cfg, read)
         _compare(name, libd.run(t_us, u, y, cfg, read)[0], py_rows,
                  {"T": 1e-9, "k": 1e-9, "zeta": 1e-9})
         _compare(name, lib.run(t_us, u, y, cfg, read)[0], py_rows, TOL_FLOAT)
+
+
+def test_configured_delay_is_mirrored(lib, libd, recordings):
+    """OnlineConfig.delay (first-order F u(t - d) = F u - d sF u) in both builds."""
+    cfg = OnlineConfig(delay=0.06)
+    _mirrored(lib, libd, recordings, lambda y: cfg)
     # and it changes the answer (the test would pass trivially if the delay were dropped)
     _, t, u, y = recordings[0]
     t_us = firmware.to_us(t, EPOCH_US)
     assert abs(lib.run(t_us, u, y, cfg)[0][0].T - lib.run(t_us, u, y)[0][0].T) > 1e-3
+
+
+def test_noise_compensated_read_out_is_mirrored(lib, libd, recordings):
+    """OnlineConfig.noise_var (the bias-compensated read-out: the filter's exact white-noise
+    moments removed from the forgotten sums) in both builds."""
+    _mirrored(lib, libd, recordings,
+              lambda y: OnlineConfig(delay=0.05, noise_var=float(np.var(np.diff(y))) / 2))
+    _, t, u, y = recordings[0]
+    t_us = firmware.to_us(t, EPOCH_US)
+    plain = lib.run(t_us, u, y, OnlineConfig(delay=0.05))[0][0]
+    comp = lib.run(t_us, u, y, OnlineConfig(delay=0.05, noise_var=1e-4))[0][0]
+    assert abs(comp.T - plain.T) > 1e-5  # it changes the answer
+    with pytest.raises(firmware.FirmwareError):
+        lib.run(t_us, u, y, OnlineConfig(noise_var=-1.0))
 
 
 def test_float32_core_matches_python_on_sitl_recordings(lib, recordings):

@@ -175,6 +175,7 @@ void mavid_params_default(mavid_params *p)
     p->max_rel_ci = MAVID_K(0.5);
     p->rcond = MAVID_K(1e-9);
     p->delay = MAVID_K(0.0);
+    p->noise_var = MAVID_K(0.0);
 }
 
 int mavid_shared_init(mavid_shared *s, const mavid_params *p)
@@ -182,7 +183,7 @@ int mavid_shared_init(mavid_shared *s, const mavid_params *p)
     mavid_real warm;
     if (!(p->bandwidth > 0 && p->forgetting_time > 0 && p->excitation_time > 0) ||
         !finite_(p->bandwidth) || !finite_(p->forgetting_time) || !finite_(p->excitation_time) ||
-        !finite_(p->delay))
+        !finite_(p->delay) || !(p->noise_var >= 0) || !finite_(p->noise_var))
         return -1;
     memset(s, 0, sizeof *s);
     s->p = *p;
@@ -407,12 +408,57 @@ static void set_invalid(mavid_estimate *e, uint8_t reason)
     e->reason = reason;
 }
 
+/* Stationary second moments, per unit variance of white noise on the y samples, of the
+ * noise parts of phi0, phi1 and of the target F y for the cached step (=
+ * mavid.online.noise_moments): with z = x - r v the y filter is z' = Phi z + c v,
+ * c = (Phi - I) r + g, whose covariance P = Phi P Phi^T + c c^T is a 3x3 solve. Written in
+ * Phi - I so the float32 build keeps the near-unit poles. spp: (0,0), (0,1), (1,1). */
+static int noise_moments(const mavid_shared *s, mavid_real spp[3], mavid_real spy[2],
+                         mavid_real *syy)
+{
+    const mavid_real m00 = s->m00, p01 = s->p01, p10 = s->p10, m11 = s->m11;
+    const mavid_real f00 = MAVID_K(1.0) + m00, f11 = MAVID_K(1.0) + m11;
+    const mavid_real r0 = s->r0, r1 = s->r1, il = s->inv_lam;
+    const mavid_real c0 = m00 * r0 + p01 * r1 + s->g0, c1 = p10 * r0 + m11 * r1 + s->g1;
+    mavid_real a[16] = {0}, b[4];
+    mavid_real C00, C01, C11;
+    a[0] = -m00 * (MAVID_K(2.0) + m00);
+    a[1] = MAVID_K(-2.0) * f00 * p01;
+    a[2] = -p01 * p01;
+    a[4] = -f00 * p10;
+    a[5] = -(m00 + m11 + m00 * m11) - p01 * p10;
+    a[6] = -p01 * f11;
+    a[8] = -p10 * p10;
+    a[9] = MAVID_K(-2.0) * p10 * f11;
+    a[10] = -m11 * (MAVID_K(2.0) + m11);
+    a[15] = MAVID_K(1.0);
+    b[0] = c0 * c0;
+    b[1] = c0 * c1;
+    b[2] = c1 * c1;
+    b[3] = MAVID_K(0.0);
+    if (mavid_solve4(a, b, 1, MAVID_K(1e-12)) != 0)
+        return -1;
+    /* joint covariance of (x0, x1, v): x = z + r v */
+    C00 = b[0] + r0 * r0;
+    C01 = b[1] + r0 * r1;
+    C11 = b[2] + r1 * r1;
+    /* phi0 = x0 + (2/lam) x1 - v, phi1 = -x1/lam, target x0 */
+    spp[0] = C00 + MAVID_K(4.0) * il * C01 + MAVID_K(4.0) * il * il * C11 - MAVID_K(2.0) * r0 -
+             MAVID_K(4.0) * il * r1 + MAVID_K(1.0);
+    spp[1] = -il * (C01 + MAVID_K(2.0) * il * C11 - r1);
+    spp[2] = C11 * il * il;
+    spy[0] = C00 + MAVID_K(2.0) * il * C01 - r0;
+    spy[1] = -il * C01;
+    *syy = C00;
+    return 0;
+}
+
 void mavid_read(const mavid_shared *s, const mavid_chan *c, mavid_estimate *e)
 {
     /* = OnlineEstimator.estimate(): one elimination with 4 right-hand sides (theta and the
      * first three columns of R^-1 for the variances). */
     mavid_real a[16], b[16], th0, th1, th2, th3, p1, p2, k, T, zeta, rss, s2, dof;
-    mavid_real v11, v22, v12, vk, gT, gz1, gz2, sT, sz, sk, var;
+    mavid_real v11, v22, v12, vk, gT, gz1, gz2, sT, sz, sk, var, syy, r0, r1;
     const mavid_real n_eff = c->n_eff + c->n_eff_lo;
     int i, j, idx = 0;
     e->t_us = c->t_last_us;
@@ -432,6 +478,25 @@ void mavid_read(const mavid_shared *s, const mavid_chan *c, mavid_estimate *e)
         b[4 * i] = c->r[i];
         for (j = 1; j < 4; ++j)
             b[4 * i + j] = (i == j - 1) ? MAVID_K(1.0) : MAVID_K(0.0);
+    }
+    syy = c->syy;
+    r0 = c->r[0];
+    r1 = c->r[1];
+    if (s->p.noise_var > 0 && s->h_us > 0) {
+        /* bias compensation: the white noise's share of the forgotten sums */
+        mavid_real spp[3], spy[2], syn;
+        const mavid_real w = s->p.noise_var * n_eff;
+        if (noise_moments(s, spp, spy, &syn) == 0) {
+            a[0] -= w * spp[0];
+            a[1] -= w * spp[1];
+            a[4] -= w * spp[1];
+            a[5] -= w * spp[2];
+            r0 -= w * spy[0];
+            r1 -= w * spy[1];
+            b[0] = r0;
+            b[4] = r1;
+            syy -= w * syn;
+        }
     }
     if (mavid_solve4(a, b, 4, s->p.rcond) != 0) {
         set_invalid(e, MAVID_R_SINGULAR);
@@ -453,7 +518,7 @@ void mavid_read(const mavid_shared *s, const mavid_chan *c, mavid_estimate *e)
     zeta = p2 / (MAVID_K(2.0) * T);
     /* rss = syy - theta.r cancels when the fit is good: in float32 it is resolved only to
      * ~eps * syy, which bounds how narrow the intervals can get (not the estimates). */
-    rss = c->syy - (th0 * c->r[0] + th1 * c->r[1] + th2 * c->r[2] + th3 * c->r[3]);
+    rss = syy - (th0 * r0 + th1 * r1 + th2 * c->r[2] + th3 * c->r[3]);
     if (rss < MAVID_K(0.0))
         rss = MAVID_K(0.0);
     dof = n_eff - MAVID_K(4.0);

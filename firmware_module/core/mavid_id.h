@@ -44,6 +44,9 @@ typedef struct {
     mavid_real rcond;           /* relative pivot threshold of the 4x4 elimination */
     mavid_real delay;           /* stick transport delay d [s], first order: F u - d sF u
                                    (keep d * bandwidth < 0.3); 0 = none */
+    mavid_real noise_var;       /* white measurement-noise variance on y [output units^2]:
+                                   the read-out removes its share of the sums (bias
+                                   compensation, as mavid.online); 0 = none */
 } mavid_params;
 
 /* Shared by all channels: parameters, derived constants and the filter/forgetting

@@ -18,6 +18,7 @@ static void set_params(mavid_params *p, const double *v)
     p->max_rel_ci = (mavid_real)v[6];
     p->rcond = (mavid_real)v[7];
     p->delay = (mavid_real)v[8];
+    p->noise_var = (mavid_real)v[9];
 }
 
 static void put(const mavid_estimate *e, double *o)

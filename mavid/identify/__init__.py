@@ -45,7 +45,10 @@ def identify(t, u, y, method: str = "default", t0: float | None = None, t1: floa
     sl = interval_indices(t, t0, t1, name)
     require_excitation(u[sl], name)
     if method == "paper":
-        return paper.fit(t, u, y, dt, None if t0 is None and t1 is None else sl, name, window)
+        # A model from noisy derivatives can blow up when re-simulated: its fit % says so.
+        with np.errstate(over="ignore", invalid="ignore"):
+            return paper.fit(t, u, y, dt, None if t0 is None and t1 is None else sl, name,
+                             window)
     # Work on deviations from the interval means: large trims (altitude in m above sea level)
     # would otherwise swamp the bias column's conditioning.
     y0, u0 = float(np.mean(y[sl])), float(np.mean(u[sl]))
