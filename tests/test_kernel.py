@@ -3,6 +3,8 @@ and the at-rest model selection that both share."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -176,3 +178,25 @@ def test_coloured_misfit_does_not_hide_a_moving_start():
         drift = np.cumsum(rng.normal(0, 0.02, n))
         y = truth.simulate(u, dt, x0=(0.6, -1.0)) + drift + rng.normal(0, 0.01, n)
         assert identify(t, u, y).initial_state == "estimated"
+
+
+def test_a_stale_or_foreign_build_is_refused(tmp_path):
+    """A kernel built from other sources must not be used: the numpy path stays correct."""
+    import subprocess
+
+    src = (Path(kernel.__file__).parent / "_svfkernel.c").read_text()
+    cases = {"old_abi": src.replace("return 3; }", "return 2; }"),
+             "missing_symbol": src.replace("void mavid_sim3(", "void mavid_sim2(")}
+    for name, text in cases.items():
+        c = tmp_path / f"{name}.c"
+        c.write_text(text)
+        so = tmp_path / f"{name}.so"
+        subprocess.run(["cc", "-shared", "-fPIC", "-O1", "-std=c99", str(c), "-o", str(so),
+                        "-lm"], check=True)
+        assert kernel.load_library(str(so)) is None, name
+    assert kernel.load_library(str(tmp_path / "absent.so")) is None
+    good = tmp_path / "good.so"
+    (tmp_path / "good.c").write_text(src)
+    subprocess.run(["cc", "-shared", "-fPIC", "-O1", "-std=c99", str(tmp_path / "good.c"), "-o",
+                    str(good), "-lm"], check=True)
+    assert kernel.load_library(str(good)) is not None

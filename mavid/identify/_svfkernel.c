@@ -17,6 +17,9 @@ enum { PHI = 0, GAM = 4, RAMP = 6, BVEC = 8, D1 = 10, D2 = 11, U0 = 12, U1 = 14,
 
 int mavid_svf_ncoef(void) { return NCOEF; }
 
+/* Bumped with every change of these functions' meaning: kernel.py refuses another build. */
+int mavid_svf_abi(void) { return 3; }
+
 /* The states of x[k+1] = phi x[k] + u0 v[k] + u1 v[k+1] + u2 v[k+2] from x[0] = (x0, x1)
  * into f0 and (unless NULL) f1; v holds nv samples (n or n + 1: u2 v[k+2] only where v has
  * it, the held-input and interpolated-output filters have u2 = 0). */

@@ -19,6 +19,7 @@ import numpy as np
 
 _DP = ctypes.c_void_p  # arrays go in as their data addresses (cheapest ctypes conversion)
 NCOEF = 18  # Prefilter.kernel_coef's length: the C side checks it
+ABI = 3  # mavid_svf_abi() of the sources this module was written for
 _lib: ctypes.CDLL | None = None
 _tried = False
 
@@ -31,10 +32,25 @@ def _load() -> ctypes.CDLL | None:
     spec = importlib.util.find_spec("mavid.identify._svfkernel")
     if spec is None or not spec.origin:
         return None
+    _lib = load_library(spec.origin)
+    return _lib
+
+
+def load_library(path: str) -> ctypes.CDLL | None:
+    """The kernel at `path`, or None when it cannot serve: not loadable, a stale build
+    missing a symbol, or built from other sources (the numpy path is right, it may not be)."""
     try:
-        lib = ctypes.CDLL(spec.origin)
-    except OSError:
+        lib = ctypes.CDLL(path)
+        _declare(lib)
+    except (OSError, AttributeError):
         return None
+    if lib.mavid_svf_ncoef() != NCOEF or lib.mavid_svf_abi() != ABI:
+        return None
+    return lib
+
+
+def _declare(lib: ctypes.CDLL) -> None:
+    lib.mavid_svf_abi.restype = ctypes.c_int
     for fn in (lib.mavid_svf_foh, lib.mavid_svf_columns):
         fn.restype = None
     lib.mavid_svf_foh.argtypes = [ctypes.c_size_t, _DP, _DP, _DP, _DP, _DP]
@@ -49,10 +65,6 @@ def _load() -> ctypes.CDLL | None:
     lib.mavid_srivc_step.restype = ctypes.c_int
     lib.mavid_srivc_step.argtypes = [ctypes.c_size_t, _DP, _DP, _DP, _DP, ctypes.c_int,
                                      ctypes.c_double, _DP, ctypes.c_int] + [_DP] * 11
-    if lib.mavid_svf_ncoef() != NCOEF:
-        return None
-    _lib = lib
-    return lib
 
 
 _off = 0
