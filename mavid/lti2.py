@@ -81,6 +81,15 @@ def discretise(A: np.ndarray, B: np.ndarray, h: float) -> tuple[np.ndarray, np.n
             np.array([k11 * b0 + k12 * b1, k21 * b0 + k22 * b1]))
 
 
+def split_delay(delay: float, dt: float) -> tuple[int, float]:
+    """(m, frac): a delay [s] as m whole steps plus a fraction in [0, 1) of one, floored at
+    -dt (a logged input sampled rather than held); round-off at a multiple counts as whole."""
+    m, frac = divmod(max(delay, -dt) / dt, 1.0)
+    if frac > 1 - 1e-9:
+        return int(m) + 1, 0.0
+    return int(m), frac
+
+
 def input_vectors(A: np.ndarray, B: np.ndarray, h: float, frac: float,
                   hold: str = "zoh") -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(c0, c1, c2) of x[k+1] = Phi x[k] + c0 v[k] + c1 v[k+1] + c2 v[k+2] over a step h for

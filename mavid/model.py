@@ -74,11 +74,8 @@ class SecondOrder:
 
     def ss(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """State space (A, B, C) with state [y - bias, dy/dt], delay excluded."""
-        T, z = self.T, self.zeta
-        A = np.array([[0.0, 1.0], [-1.0 / T**2, -2.0 * z / T]])
-        B = np.array([0.0, self.k / T**2])
-        C = np.array([1.0, 0.0])
-        return A, B, C
+        A, B = state_matrices(self.T, self.zeta, self.k)
+        return A, B, np.array([1.0, 0.0])
 
     def to_dict(self) -> dict[str, float]:
         return asdict(self)
@@ -146,6 +143,12 @@ class SecondOrder:
         return {"M": T**2 * K, "C": 2 * T * z * K, "K": K, "Ku": self.k * K}
 
 
+def state_matrices(T: float, zeta: float, k: float) -> tuple[np.ndarray, np.ndarray]:
+    """(A, B) of T^2 y'' + 2 T zeta y' + y = k u with state [y, dy/dt] (no checks)."""
+    return (np.array([[0.0, 1.0], [-1.0 / T**2, -2.0 * zeta / T]]),
+            np.array([0.0, k / T**2]))
+
+
 def response(T: float, zeta: float, k: float, delay: float, bias: float, u: np.ndarray,
              dt: float, x0: tuple[float, float] | None = None,
              u_before: float | None = None, hold: str = "zoh",
@@ -159,13 +162,9 @@ def response(T: float, zeta: float, k: float, delay: float, bias: float, u: np.n
     n = u.size
     if n == 0:
         return np.zeros(0)
-    A = np.array([[0.0, 1.0], [-1.0 / T**2, -2.0 * zeta / T]])
-    B = np.array([0.0, k / T**2])
+    A, B = state_matrices(T, zeta, k)
     # A delay down to -dt is allowed: it absorbs a logged input that is sampled, not held.
-    m, frac = divmod(max(delay, -dt) / dt, 1.0)
-    m = int(m)
-    if frac > 1 - 1e-9:  # round-off at an exact multiple
-        m, frac = m + 1, 0.0
+    m, frac = lti2.split_delay(delay, dt)
     ub = u[0] if u_before is None else float(u_before)
     ua = u[-1] if u_after is None else float(u_after)
     pad = np.concatenate([np.full(m + 1, ub), u, [ua, ua]])

@@ -126,9 +126,7 @@ def _foh_truth(truth: SecondOrder, u: np.ndarray, sub: int = 200) -> np.ndarray:
     """The response to u interpolated linearly, by a held input at sub x the rate."""
     n = u.size
     fine = np.interp(np.arange((n - 1) * sub + 1) / sub, np.arange(n), u)
-    y = SecondOrder(truth.T, truth.zeta, truth.k, truth.delay, truth.bias).simulate(
-        fine, DT / sub)
-    return y[::sub]
+    return truth.simulate(fine, DT / sub)[::sub]
 
 
 def test_first_order_hold_response_is_the_interpolated_input():

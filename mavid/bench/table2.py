@@ -33,7 +33,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--noise", type=float, default=0.0,
                    help="output noise sigma as a fraction of the step amplitude (e.g. 0.01)")
     p.add_argument("--seed", type=int, default=0, help="random seed of operators and trials")
-    p.add_argument("--methods", default=",".join(METHODS + ("default-numpy",)),
+    p.add_argument("--methods", default=",".join(BENCH_METHODS),
                    help="comma-separated methods to run (default paper,default,oe,default-numpy;"
                         " default-numpy is the default method without its C kernel)")
     p.add_argument("--substeps", type=int, default=SUBSTEPS,

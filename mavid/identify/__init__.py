@@ -52,7 +52,10 @@ def identify(t, u, y, method: str = "default", t0: float | None = None, t1: floa
     # Work on deviations from the interval means: large trims (altitude in m above sea level)
     # would otherwise swamp the bias column's conditioning.
     y0, u0 = float(np.mean(y[sl])), float(np.mean(u[sl]))
-    prob = Problem(u - u0, y - y0, sl.start, sl.stop - sl.start, dt, input_hold)
+    # The output-error yardstick simulates as a scipy user would (lfilter), not with the
+    # C kernel.
+    prob = Problem(u - u0, y - y0, sl.start, sl.stop - sl.start, dt, input_hold,
+                   compiled=None if method == "default" else False)
     mod = robust if method == "default" else oe
     # Candidate models may blow up while the search runs; that is handled, not warned about.
     with np.errstate(over="ignore", invalid="ignore"):

@@ -128,11 +128,6 @@ class Columns:
         return self.X.T, self.target
 
 
-def columns(coef: np.ndarray, y: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Columns(y)(coef, v) with fresh buffers."""
-    return Columns(y)(coef, v)
-
-
 def solve_sums(Z: np.ndarray, X: np.ndarray, target: np.ndarray) -> np.ndarray | None:
     """srivc.solve_sums in one call (same scaling and pivot rule); None when singular."""
     n, p = X.shape

@@ -40,8 +40,6 @@ def _grid_start(prob: Problem) -> np.ndarray:
 
 def fit(prob: Problem, t: np.ndarray, name: str, delay: float | None = None,
         max_delay: float | None = None) -> Identification:
-    # The yardstick simulates as a scipy user would (lfilter), not with mavid's C kernel.
-    prob.compiled = False
     x0 = _grid_start(prob)
     dmax = max_delay if max_delay is not None else min(0.5, 0.2 * prob.n * prob.dt)
     free_delay = delay is None

@@ -65,22 +65,14 @@ def fit(prob: Problem, t: np.ndarray, name: str, delay: float | None = None,
         # the initial state and the delay column free tests both (first order in the delay)
         # before any larger model's iterations are paid for.
         g = srivc(prob, Fit(f.theta.copy(), f.rss, 0.0), False, dmax, 0.0, rest=True)
-        usable = g.converged and g.theta[0] > 0
-        sc = score_tests(g) if usable else None
-        if sc is not None:
-            at_rest, no_delay, dvar = sc[0] <= 2 * math.log(prob.n), sc[1] <= z_keep**2, sc[2]
-        else:
-            probe = _probe(prob, g, dmax, z_keep, True) if usable else None
-            at_rest, no_delay, dvar = (probe[2], probe[1], probe[0]) if probe else (
-                False, True, math.nan)
+        sc = score_tests(g) if g.converged and g.theta[0] > 0 else None
+        # No usable at-rest fit: try the free initial state next, still without a delay.
+        at_rest, no_delay, dvar = (sc[0] <= 2 * math.log(prob.n), sc[1] <= z_keep**2,
+                                   sc[2]) if sc is not None else (False, True, math.nan)
         free_fit = None
-        if at_rest and no_delay and _fit_percent(prob, g) < GOOD_FIT:
-            # Real data: a poor model's misfit looks like strongly coloured noise, which the
-            # tests forgive. Only keep the smaller model if BIC on the output error agrees.
+        if at_rest and no_delay and not _good_fit(prob, g):
             free_fit = srivc(prob, Fit(f.theta.copy(), f.rss, 0.0), False, dmax, 0.0)
-            if free_fit.converged and free_fit.theta[0] > 0 and \
-                    _bic(prob, free_fit, 6) < _bic(prob, g, 4):
-                at_rest = False
+            at_rest = _bic_keeps_rest(prob, g, free_fit)
         if at_rest and no_delay:
             return _result(prob, t, name, g, {**_variances(g), "delay": dvar}, True, dmax,
                            warnings)
@@ -88,7 +80,7 @@ def fit(prob: Problem, t: np.ndarray, name: str, delay: float | None = None,
             # Not at rest: the free initial state, no delay, from stage 1 (not from the
             # at-rest fit: that one answered another question).
             g = free_fit or srivc(prob, Fit(f.theta.copy(), f.rss, 0.0), False, dmax, 0.0)
-            probe = _probe(prob, g, dmax, z_keep, False)
+            probe = _probe(prob, g, dmax, z_keep)
             if probe is not None and probe[1]:
                 return _result(prob, t, name, g, {**_variances(g), "delay": probe[0]}, True,
                                dmax, warnings)
@@ -109,42 +101,47 @@ def fit(prob: Problem, t: np.ndarray, name: str, delay: float | None = None,
     return _result(prob, t, name, f, var, free, dmax, warnings)
 
 
-# Below this NRMSE fit (%) an at-rest model must also win on BIC against the free state.
+# Real data: a poor model's misfit looks like strongly coloured noise, which the tests
+# forgive. Below this NRMSE fit (%) an at-rest model must also win on BIC of the output error.
 GOOD_FIT = 90.0
 
 
-def _fit_percent(prob: Problem, f: Fit) -> float:
-    """NRMSE fit (%) of f's re-simulated output on the interval (signals are mean-removed)."""
+def _cost(prob: Problem, f: Fit) -> float:
+    """f's output error, simulated once."""
+    if f.cost is None:
+        f.cost = output_cost(prob, f)
+    return f.cost
+
+
+def _good_fit(prob: Problem, f: Fit) -> bool:
+    """NRMSE fit (%) of f's re-simulation >= GOOD_FIT (signals are mean-removed)."""
     den = float(prob.y @ prob.y)
-    cost = output_cost(prob, f)
-    return 100.0 * (1.0 - math.sqrt(cost / den)) if den > 0 and math.isfinite(cost) else -math.inf
+    return den > 0 and 100.0 * (1.0 - math.sqrt(_cost(prob, f) / den)) >= GOOD_FIT
 
 
-def _bic(prob: Problem, f: Fit, p: int) -> float:
-    """n ln(output error / n) + p ln n."""
-    cost = output_cost(prob, f)
+def _bic_keeps_rest(prob: Problem, rest_fit: Fit, free_fit: Fit) -> bool:
+    """BIC n ln(cost / n) + p ln n prefers the at-rest model (4 parameters) to the free one
+    (6), or the free one is no model."""
+    if not free_fit.theta[0] > 0:
+        return True
     n = prob.n
-    return n * math.log(max(cost, 1e-300) / n) + p * math.log(n) if math.isfinite(cost) \
-        else math.inf
+
+    def bic(f: Fit, p: int) -> float:
+        return n * math.log(max(_cost(prob, f), 1e-300) / n) + p * math.log(n)
+
+    return bic(rest_fit, 4) <= bic(free_fit, 6)
 
 
-def _probe(prob: Problem, f: Fit, dmax: float, z_keep: float,
-           rest: bool) -> tuple[float, bool, bool] | None:
-    """(delay variance, delay insignificant, at rest) by single SRIVC steps from f (the delay
-    tested in f's own model, the rest in the model with a free initial state), or None when
-    f is no usable model."""
+def _probe(prob: Problem, f: Fit, dmax: float, z_keep: float) -> tuple[float, bool] | None:
+    """(delay variance, delay insignificant) by one SRIVC step from f with the delay column,
+    or None when f is no usable model."""
     if not (f.converged and f.theta[0] > 0):
         return None
-    p = prob.srivc_step(f, True, dmax, dmax, rest)
+    p = prob.srivc_step(f, True, dmax, dmax)
     cov = p.covariance() if p is not None else None
     if cov is None or not math.isfinite(cov[6, 6]):
         return None
-    at_rest = False
-    if rest:
-        q = prob.srivc_step(f, False, dmax, dmax)
-        chi2 = rest_statistic(prob, q) if q is not None else math.nan
-        at_rest = math.isfinite(chi2) and chi2 <= 2 * math.log(prob.n)
-    return (float(cov[6, 6]), abs(p.delay - f.delay) <= z_keep * math.sqrt(cov[6, 6]), at_rest)
+    return float(cov[6, 6]), abs(p.delay - f.delay) <= z_keep * math.sqrt(cov[6, 6])
 
 
 def rest_statistic(prob: Problem, f: Fit) -> float:
@@ -177,8 +174,8 @@ def _prefer_rest(prob: Problem, f: Fit, dmax: float) -> tuple[Fit, bool]:
               rest=True)
     if not (g.converged and g.theta[0] > 0):
         return f, False
-    if _fit_percent(prob, g) < GOOD_FIT and _bic(prob, g, 4) > _bic(prob, f, 6):
-        return f, False  # a poor fit: the smaller model must also win on BIC (see fit)
+    if not _good_fit(prob, g) and not _bic_keeps_rest(prob, g, f):
+        return f, False
     return g, True
 
 

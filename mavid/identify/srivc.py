@@ -25,8 +25,8 @@ from mavid import lti2
 from mavid.identify import kernel
 from mavid.identify.covariance import correlation_inflation
 from mavid.identify.linsolve import solve_small
-from mavid.identify.svf import Prefilter, fir, window
-from mavid.model import response
+from mavid.identify.svf import Prefilter, fir
+from mavid.model import response, state_matrices
 
 
 @dataclass
@@ -59,13 +59,13 @@ class Fit:
 
 
 def solve_sums(Z: np.ndarray, X: np.ndarray, target: np.ndarray,
-               reference: bool = False) -> np.ndarray | None:
+               reference: bool = False, compiled: bool = False) -> np.ndarray | None:
     """theta from the sums Z^T X theta = Z^T target (columns scaled for conditioning).
 
     LAPACK solves it (fast); reference=True uses the matrix-free elimination the C core
     mirrors (mavid.identify.linsolve), which the tests compare it with. None when singular.
     """
-    if not reference and kernel.available():
+    if compiled and not reference:
         return kernel.solve_sums(Z, X, target)
     scale = np.sqrt(np.einsum("ij,ij->j", X, X))
     scale[scale == 0] = 1.0
@@ -92,13 +92,14 @@ class Problem:
     """One analysis interval: samples [start, start+n) of the full arrays, step dt [s]."""
 
     def __init__(self, u_full: np.ndarray, y_full: np.ndarray, start: int, n: int, dt: float,
-                 hold: str = "zoh"):
-        """hold: the input's intersample behaviour, "zoh" (held) or "foh" (linear)."""
+                 hold: str = "zoh", compiled: bool | None = None):
+        """hold: the input's intersample behaviour, "zoh" (held) or "foh" (linear);
+        compiled: use the C kernel (None: when it is built), False: the numpy reference."""
         self.u_full, self.start, self.n, self.dt, self.hold = u_full, start, n, dt, hold
         self.y = y_full[start : start + n]
         self.u = u_full[start : start + n]
         self._key: Prefilter | None = None
-        self.compiled = kernel.available()  # False: the numpy reference path
+        self.compiled = kernel.available() if compiled is None else compiled
         self._kcols = kernel.Columns(self.y) if self.compiled else None
         self._kstep = kernel.SrivcStep(self.y) if self.compiled else None
 
@@ -135,12 +136,19 @@ class Problem:
 
     def u_before(self, delay: float) -> float:
         """The input acting just before the window at this delay (u[0] before the record)."""
-        m = int(math.floor(max(delay, -self.dt) / self.dt + 1e-9))
-        return float(self.u_full[min(max(self.start - m - 1, 0), self.u_full.size - 1)])
+        return float(Prefilter.delayed_input(self.u_full, self.start, 1, delay, self.dt)[0][0])
+
+    def rest_frame(self, theta: np.ndarray, delay: float) -> tuple[float, float, np.ndarray]:
+        """(u_before, the equilibrium level k u_before + bias, theta with the initial state
+        that equilibrium implies) for an at-rest step from theta."""
+        ub = self.u_before(delay)
+        level = theta[2] * ub + theta[3]
+        return ub, level, np.array([theta[0], theta[1], theta[2], theta[3], theta[1] * level,
+                                    theta[0] * level])
 
     def ls(self, pf: Prefilter, delay: float) -> Fit | None:
         X, target, _ = self.columns(pf, delay)
-        th = solve_sums(X, X, target)
+        th = solve_sums(X, X, target, compiled=self.compiled)
         if th is None:
             return None
         r = target - X @ th
@@ -168,20 +176,16 @@ class Problem:
             return self._compiled_step(fit, pf, exact, free_delay, max_step, dmax, rest)
         X7, target = self.columns7(pf, delay)
         X, uf1 = X7[:, :6], X7[:, 6]
-        level = 0.0
+        ub = level = 0.0
         if rest:
-            ub = self.u_before(delay)
-            level = theta[2] * ub + theta[3]
-            f1, g0, g1 = X[:, 3].copy(), X[:, 4].copy(), X[:, 5].copy()  # F1, sF1, s^2F1
+            ub, level, theta = self.rest_frame(theta, delay)
+            f1, g0, g1 = X[:, 3].copy(), X[:, 4], X[:, 5]  # F 1, sF 1, s^2 F 1
             target = target - level * f1
             X[:, 0] += level * g1
             X[:, 1] += level * g0
             X[:, 2] -= ub * f1
-            X[:, 3] = f1 + theta[1] * g0 + theta[0] * g1
-            X[:, 4:] = 0.0
+            X[:, 3] = f1 + theta[1] * g0 + theta[0] * g1  # columns 4, 5 go unused
             uf1 -= ub * g0  # sF (u - u_before)
-            theta = np.array([theta[0], theta[1], theta[2], theta[3],
-                              theta[1] * level, theta[0] * level])
         if exact and rest:
             xhat = X[:, 2] * theta[2]  # deviation from the level; b' = 0 at this iterate
         elif exact:
@@ -193,10 +197,7 @@ class Problem:
         e = self.y - level - xhat
         fit.cost = float(e @ e) if np.isfinite(e).all() else math.inf  # of the input iterate
         xf0, xf1, xf2 = self.foh(pf, xhat)
-        # Which of [p1, p2, k, bias, c0, c1, delay] each column estimates.
-        where = [0, 1, 2, 3] if rest else [0, 1, 2, 3, 4, 5]
-        if free_delay:
-            where.append(6)
+        where = _columns_used(rest, free_delay)
         X = X7[:, where]
         Z = X.copy()
         Z[:, 0], Z[:, 1] = -xf2, -xf1
@@ -205,28 +206,22 @@ class Problem:
             return None
         r = target - X @ th
         W = np.column_stack([g0, g1, uf1]) if rest else None
-        return self._finish(th, X, Z, r, W, where, rest, level, ub if rest else 0.0, delay,
-                            free_delay, max_step, dmax)
-
+        return self._finish(th, X, Z, r, W, where, rest, level, ub, delay, free_delay,
+                            max_step, dmax)
 
     def _compiled_step(self, fit: Fit, pf: Prefilter, exact: bool, free_delay: bool,
                        max_step: float, dmax: float, rest: bool) -> Fit | None:
         """srivc_step's body in one call of the C kernel (the numpy body is the reference)."""
         theta, delay = fit.theta, fit.delay
-        ub = self.u_before(delay) if rest else 0.0
-        level = theta[2] * ub + theta[3] if rest else 0.0
-        if rest:
-            theta = np.array([theta[0], theta[1], theta[2], theta[3],
-                              theta[1] * level, theta[0] * level])
+        ub, level, theta = self.rest_frame(theta, delay) if rest else (0.0, 0.0, theta)
         xsim = None if exact else self.model_output(theta, delay)
         v, frac = pf.delayed_input(self.u_full, self.start, self.n, delay, self.dt, 1)
         th, fit.cost, X, Z, r, W = self._kstep(pf.kernel_coef(frac, self.hold), v, theta, rest,
                                                ub, xsim, free_delay)
         if th is None:
             return None
-        where = ([0, 1, 2, 3] if rest else [0, 1, 2, 3, 4, 5]) + ([6] if free_delay else [])
-        return self._finish(th, X, Z, r, W, where, rest, level, ub, delay, free_delay,
-                            max_step, dmax)
+        return self._finish(th, X, Z, r, W, _columns_used(rest, free_delay), rest, level, ub,
+                            delay, free_delay, max_step, dmax)
 
     def _finish(self, th: np.ndarray, X: np.ndarray, Z: np.ndarray, r: np.ndarray,
                 W: np.ndarray | None, where: list[int], rest: bool, level: float, ub: float,
@@ -246,6 +241,11 @@ class Problem:
         if rest and not free_delay and W is not None:
             out.score_parts = (W, X, Z, r)
         return out
+
+
+def _columns_used(rest: bool, free_delay: bool) -> list[int]:
+    """Which of [p1, p2, k, bias, c0, c1, delay] a step's columns estimate."""
+    return ([0, 1, 2, 3] if rest else [0, 1, 2, 3, 4, 5]) + ([6] if free_delay else [])
 
 
 def _covariance(Z: np.ndarray, r: np.ndarray, where: list[int], k: float,
@@ -327,19 +327,15 @@ def simulate_window(prob: Problem, T: float, zeta: float, k: float, delay: float
     The delayed input inside the window comes from the full input history (u[0] held before
     the record); the integer part of the delay is an index shift, the fraction stays exact.
     """
-    dt = prob.dt
-    mm, frac = divmod(max(delay, -dt) / dt, 1.0)
-    mm = int(mm)
-    if frac > 1 - 1e-9:
-        mm, frac = mm + 1, 0.0
-    v = window(prob.u_full, prob.start - mm - 1, prob.start - mm + prob.n)
+    dt, n = prob.dt, prob.n
+    # v[0]: the input before the window, v[1:n+1] inside it, v[n+1] the one after
+    v, frac = Prefilter.delayed_input(prob.u_full, prob.start, n, delay, dt, 2)
     if prob.compiled:  # the same recursion as model.response, in one call
-        A = np.array([[0.0, 1.0], [-1.0 / T**2, -2.0 * zeta / T]])
-        B = np.array([0.0, k / T**2])
+        A, B = state_matrices(T, zeta, k)
         vec = lti2.input_vectors(A, B, dt, frac, prob.hold)
-        return kernel.simulate(lti2.expm2(A, dt), vec, v, x0) + bias
-    nxt = window(prob.u_full, prob.start - mm + prob.n, prob.start - mm + prob.n + 1)[0]
-    return response(T, zeta, k, frac * dt, bias, v[1:], dt, x0, v[0], prob.hold, nxt)
+        return kernel.simulate(lti2.expm2(A, dt), vec, v[:-1], x0) + bias
+    return response(T, zeta, k, frac * dt, bias, v[1 : n + 1], dt, x0, v[0], prob.hold,
+                    v[n + 1])
 
 
 def initial_fit(prob: Problem, dmax: float, free_delay: bool, delay: float = 0.0) -> Fit | None:

@@ -74,10 +74,6 @@ class Prefilter:
     def _kinv(self) -> np.ndarray:
         return lti2.inv2(np.column_stack([self.B, self.phi @ self.B]))
 
-    def _held(self, frac: float) -> tuple[np.ndarray, np.ndarray]:
-        """Input vectors (on u[n-m-1], on u[n-m]) of a held input delayed by frac of a step."""
-        return lti2.input_vectors(self.A, self.B, self.dt, frac)[:2]
-
     def kernel_coef(self, frac: float, hold: str = "zoh") -> np.ndarray:
         """The compiled kernel's coefficient vector (mavid.identify.kernel) for a fraction
         and the input's intersample behaviour."""
@@ -106,7 +102,7 @@ class Prefilter:
         """Taps for a held input delayed by a fraction `frac` of a step, applied to u[n-m-1],
         and the input vector of the v[n+1] term (for the start correction)."""
         if frac not in self._delay_taps:
-            g_now, g_next = self._held(frac)
+            g_now, g_next, _ = lti2.input_vectors(self.A, self.B, self.dt, frac)
             self._delay_taps[frac] = self._taps(g_now, g_next)
             self._next[frac] = g_next
         return self._delay_taps[frac], self._next[frac]
@@ -146,10 +142,7 @@ class Prefilter:
                       dt: float, extra: int = 0) -> tuple[np.ndarray, float]:
         """u[n - m - 1] over the window and `extra` samples past it (u[0] held before the
         record, the last sample after it) and the step fraction."""
-        m, frac = divmod(max(delay, -dt) / dt, 1.0)
-        m = int(m)
-        if frac > 1 - 1e-9:
-            m, frac = m + 1, 0.0
+        m, frac = lti2.split_delay(delay, dt)
         return window(u_full, start - m - 1, start + n - m - 1 + extra), frac
 
     def input_filtered(self, u_full: np.ndarray, start: int, n: int, delay: float,
