@@ -95,3 +95,11 @@ def test_lapack_path_matches_the_matrix_free_reference():
         assert np.allclose(fast, ref, rtol=1e-9, atol=1e-12)
     Xs = np.column_stack([X[:, 0], 2 * X[:, 0]])
     assert solve_sums(Xs, Xs, y) is None and solve_sums(Xs, Xs, y, reference=True) is None
+
+
+def test_window_holds_the_ends():
+    from mavid.identify.svf import window
+
+    v = np.arange(10.0)
+    for a, b in [(-3, 4), (2, 5), (8, 13), (-2, 12), (-5, -1), (11, 14), (0, 10)]:
+        assert np.array_equal(window(v, a, b), v[np.clip(np.arange(a, b), 0, 9)]), (a, b)

@@ -27,7 +27,11 @@ def window(v: np.ndarray, a: int, b: int) -> np.ndarray:
     """v[a:b] with the first value held before the start and the last after the end."""
     if a >= 0 and b <= v.size:
         return v[a:b]
-    return v[np.clip(np.arange(a, b), 0, v.size - 1)]
+    if b <= 0 or a >= v.size:  # wholly before or after the record
+        return np.full(b - a, v[0] if b <= 0 else v[-1])
+    head, tail = max(0, -a), max(0, b - v.size)
+    return np.concatenate([np.full(head, v[0]), v[max(a, 0) : min(b, v.size)],
+                           np.full(tail, v[-1])])
 
 
 def fir(w: np.ndarray, taps: np.ndarray) -> np.ndarray:
