@@ -90,26 +90,27 @@ def split_delay(delay: float, dt: float) -> tuple[int, float]:
     return int(m), frac
 
 
-def input_vectors(A: np.ndarray, B: np.ndarray, h: float, frac: float,
-                  hold: str = "zoh") -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def input_vectors(A: np.ndarray, B: np.ndarray, h: float, frac: float, hold: str = "zoh",
+                  whole: tuple | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(c0, c1, c2) of x[k+1] = Phi x[k] + c0 v[k] + c1 v[k+1] + c2 v[k+2] over a step h for
     an input delayed by (m + frac) steps, v[k] = u[k - m - 1].
 
     hold="zoh": u held over each step (c2 = 0); "foh": u linear between its samples, which
-    the delay's fraction splits into two ramps."""
+    the delay's fraction splits into two ramps. whole: discretise(A, B, h) when the caller
+    has it already (a whole-step delay needs nothing else)."""
+    if hold not in ("zoh", "foh"):
+        raise ValueError(f"hold must be 'zoh' or 'foh', not {hold!r}")
+    if frac == 0.0:
+        _, gam, ramp = whole if whole is not None else discretise(A, B, h)
+        zero = np.zeros(2)
+        return (zero, gam, zero) if hold == "zoh" else (zero, gam - ramp, ramp)
     if hold == "zoh":
-        if frac == 0.0:
-            return np.zeros(2), discretise(A, B, h)[1], np.zeros(2)
         tau = frac * h
         phi_a, g_next, _ = discretise(A, B, h - tau)
         # u[k-m-1] acts for the first tau of the step, u[k-m] for the rest.
         return phi_a @ discretise(A, B, tau)[1], g_next, np.zeros(2)
-    if hold != "foh":
-        raise ValueError(f"hold must be 'zoh' or 'foh', not {hold!r}")
     tau = frac * h
     phi_b, gam_b, ramp_b = discretise(A, B, h - tau)
-    if frac == 0.0:
-        return np.zeros(2), gam_b - ramp_b, ramp_b
     _, gam_a, ramp_a = discretise(A, B, tau)
     # First tau: from f v[k] + (1 - f) v[k+1] up to v[k+1]; then up to f v[k+1] + (1 - f) v[k+2].
     start_a = phi_b @ (gam_a - ramp_a)

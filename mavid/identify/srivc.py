@@ -332,8 +332,9 @@ def simulate_window(prob: Problem, T: float, zeta: float, k: float, delay: float
     v, frac = Prefilter.delayed_input(prob.u_full, prob.start, n, delay, dt, 2)
     if prob.compiled:  # the same recursion as model.response, in one call
         A, B = state_matrices(T, zeta, k)
-        vec = lti2.input_vectors(A, B, dt, frac, prob.hold)
-        return kernel.simulate(lti2.expm2(A, dt), vec, v[:-1], x0) + bias
+        whole = lti2.discretise(A, B, dt)
+        vec = lti2.input_vectors(A, B, dt, frac, prob.hold, whole)
+        return kernel.simulate(whole[0], vec, v[:-1], x0) + bias
     return response(T, zeta, k, frac * dt, bias, v[1 : n + 1], dt, x0, v[0], prob.hold,
                     v[n + 1])
 

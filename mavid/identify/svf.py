@@ -85,7 +85,8 @@ class Prefilter:
         if c is None:
             c = np.concatenate([self.phi.ravel(), self.gam, self.gam_ramp, self.B,
                                 [self.d1, self.d2],
-                                *lti2.input_vectors(self.A, self.B, self.dt, frac, hold)])
+                                *lti2.input_vectors(self.A, self.B, self.dt, frac, hold,
+                                                    (self.phi, self.gam, self.gam_ramp))])
             self._coef[(frac, hold)] = c
         return c
 
