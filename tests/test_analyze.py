@@ -8,12 +8,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import REFDATA
 
 from mavid.analysis import add_section, analyze_log
 from mavid.bench.analyze import TRUE_MODELS, write_synthetic_flight
 from mavid.cli import main
 
-REFDATA = Path(__file__).resolve().parents[2] / "shared" / "refdata" / "logs"
 needs_refdata = pytest.mark.skipif(not REFDATA.is_dir(), reason="shared/refdata not present")
 LOGS = sorted(p for p in REFDATA.glob("*") if p.suffix != ".md") if REFDATA.is_dir() else []
 WITH_STICKS = ("dronekit-la-testdata__log171.bin", "pyulog__sample_log_small.ulg",

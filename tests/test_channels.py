@@ -3,10 +3,9 @@ reboots, gaps, several systems, resampling, excitation segments; real logs."""
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 import pytest
+from conftest import REFDATA
 
 from mavid.bench.analyze import TRUE_MODELS, write_synthetic_flight
 from mavid.channels import (
@@ -20,7 +19,6 @@ from mavid.errors import ChannelError
 from mavid.logs import load
 from mavid.segments import find_segments, rolling_std
 
-REFDATA = Path(__file__).resolve().parents[2] / "shared" / "refdata" / "logs"
 needs_refdata = pytest.mark.skipif(not REFDATA.is_dir(), reason="shared/refdata not present")
 
 

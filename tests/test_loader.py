@@ -4,16 +4,15 @@ events, text trials, clear errors for unusable files."""
 from __future__ import annotations
 
 import shutil
-from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import REFDATA
 
 from mavid.bench.analyze import RC_PARAMS, write_synthetic_flight
 from mavid.errors import LogFormatError
 from mavid.logs import detect_format, load, pick_sysid
 
-REFDATA = Path(__file__).resolve().parents[2] / "shared" / "refdata" / "logs"
 needs_refdata = pytest.mark.skipif(not REFDATA.is_dir(), reason="shared/refdata not present")
 EXPECTED = {".tlog": "tlog", ".bin": "bin", ".BIN": "bin", ".px4log": "bin", ".ulg": "ulg"}
 REF_FILES = sorted(p for p in REFDATA.glob("*") if p.suffix in EXPECTED) if REFDATA.is_dir() \

@@ -4,15 +4,14 @@ params, events, time assignment, truncated and corrupt files."""
 from __future__ import annotations
 
 import struct
-from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import REFDATA
 
 from mavid.errors import LogFormatError
 from mavid.logs.dataflash import is_dataflash, read_dataflash
 
-REFDATA = Path(__file__).resolve().parents[2] / "shared" / "refdata" / "logs"
 LOG171 = REFDATA / "dronekit-la-testdata__log171.bin"
 TEST_BIN = REFDATA / "pymavlink__test.BIN"
 PX4LOG = REFDATA / "px4tools__01_07_59.px4log"

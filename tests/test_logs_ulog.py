@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import REFDATA
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
@@ -16,7 +17,6 @@ from scipy.spatial.transform import Rotation
 from mavid.errors import LogFormatError
 from mavid.logs.ulog import is_ulog, quat_to_euler, read_ulog
 
-REFDATA = Path(__file__).resolve().parents[2] / "shared" / "refdata" / "logs"
 SMALL = REFDATA / "pyulog__sample_log_small.ulg"
 OLD = REFDATA / "pyulog__sample.ulg"
 EVENTS = REFDATA / "pyulog__sample_px4_events.ulg"

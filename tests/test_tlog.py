@@ -12,6 +12,7 @@ from pathlib import Path
 import fastcrc
 import numpy as np
 import pytest
+from conftest import REFDATA
 
 from mavid.bench import parse as bench_parse
 from mavid.bench.parse import TlogBuilder, compare, write_synthetic_tlog
@@ -19,7 +20,6 @@ from mavid.errors import LogFormatError
 from mavid.logs.mavlink_dialect import load_dialect
 from mavid.logs.tlog import crc16_mcrf4xx, is_tlog, read_tlog, read_tlog_reference
 
-REFDATA = Path(__file__).resolve().parents[2] / "shared" / "refdata" / "logs"
 REF_TLOGS = sorted(REFDATA.glob("*.tlog")) if REFDATA.is_dir() else []
 BUG_TLOG = REFDATA / "ardusub_log_tools__pymavlink_bug_2023-04-18_11-03-34.tlog"
 T0 = 1_700_000_000_000_000

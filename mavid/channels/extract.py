@@ -1,0 +1,76 @@
+"""The public entry point: a FlightLog -> one Channel (or the reason it is missing) per name."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from mavid.channels.dataflash import DataflashSources
+from mavid.channels.grid import build_channel
+from mavid.channels.series import Channel, Series, clean
+from mavid.channels.spec import CHANNELS, SPEC, TEXT_CHANNEL
+from mavid.channels.tlog import TlogSources
+from mavid.channels.ulog import UlogSources
+from mavid.errors import ChannelError
+from mavid.logs.flightlog import FlightLog
+
+
+def available_channels(log: FlightLog) -> tuple[str, ...]:
+    return (TEXT_CHANNEL,) if log.format == "text" else CHANNELS
+
+
+def extract_channels(log: FlightLog, names: list[str] | tuple[str, ...] | None = None,
+                     *, segment_kw: dict | None = None) -> dict[str, Channel | ChannelError]:
+    """Each requested channel as a Channel, or a ChannelError saying why it is missing.
+
+    names: subset of CHANNELS (default all; a text trial has only 'trial'). Unknown names raise
+    ChannelError. segment_kw: keyword overrides for mavid.segments.find_segments.
+    """
+    allowed = available_channels(log)
+    names = list(allowed if names is None else names)
+    bad = [n for n in names if n not in allowed]
+    if bad:
+        raise ChannelError(f"unknown channel(s) {', '.join(bad)} for a {log.format} log; "
+                           f"choose from {', '.join(allowed)}")
+    if log.format == "text":
+        return {TEXT_CHANNEL: _text_channel(log, segment_kw or {})}
+    builder = {"tlog": TlogSources, "bin": DataflashSources, "ulg": UlogSources}.get(log.format)
+    if builder is None:
+        raise ChannelError(f"{log.path}: no channel extraction for format {log.format!r}")
+    src = builder(log)
+    out: dict[str, Channel | ChannelError] = {}
+    for name in names:
+        axis, sign, resp, unit = SPEC[name]
+        try:
+            stick = src.stick(axis)
+            y = src.response(resp)
+            if resp == "roll":  # rolls through +-180 deg (flips) stay continuous
+                y = Series(y.t, np.unwrap(y.v, period=360.0), y.source, y.vehicle_clock)
+            if sign != 1.0:
+                label = stick.source[1:] if stick.source.startswith("-") else "-" + stick.source
+                stick = Series(stick.t, sign * stick.v, label, stick.vehicle_clock)
+            out[name] = build_channel(name, stick, y, unit, segment_kw or {}, src.armed())
+            out[name].warnings[:0] = src.notes_for(axis, resp)
+        except ChannelError as exc:
+            out[name] = exc
+    return out
+
+
+
+def _text_channel(log: FlightLog, segment_kw: dict) -> Channel | ChannelError:
+    tab = log.messages["TRIAL"]
+    t, u, y = (np.asarray(tab[k], dtype=float) for k in ("t", "u", "y"))
+    us, ys = clean(t, u, "trial u"), clean(t, y, "trial y")
+    try:
+        ch = build_channel(TEXT_CHANNEL, us, ys, "", segment_kw)
+    except ChannelError as exc:
+        return exc
+    d = np.diff(us.t)
+    if d.size and np.allclose(d, d[0], rtol=1e-3):
+        # a uniform trial is used as it is, over its whole length (the paper's single transient)
+        ch.t, ch.u, ch.y, ch.dt = us.t, us.v, ys.v, float(d[0])
+        ch.valid = np.ones(us.t.size, bool)
+        ch.source = "trial columns u, y"
+        ch.segments = [(float(us.t[0]), float(us.t[-1]))]
+    return ch
+
+

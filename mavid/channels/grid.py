@@ -1,0 +1,71 @@
+"""Resampling onto one uniform grid: stick zero-order held, response linear, gaps invalid."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from mavid.channels.series import Channel, Series
+from mavid.channels.spec import MAX_RATE_HZ
+from mavid.errors import ChannelError
+from mavid.segments import find_segments
+
+
+def build_channel(name: str, u: Series, y: Series, y_unit: str,
+                  segment_kw: dict | None = None, armed: Series | None = None) -> Channel:
+    """Resample stick (zero-order hold) and response (linear) onto one uniform grid.
+
+    armed: 1/0 arming state (held); disarmed samples are invalid (a disarmed vehicle does not
+    respond to the stick)."""
+    for s, what in ((u, "stick"), (y, "response")):
+        if s.t.size < 2:
+            raise ChannelError(f"{what} {s.source} has fewer than 2 samples")
+    t0, t1 = max(u.t[0], y.t[0]), min(u.t[-1], y.t[-1])
+    if t1 - t0 < 1.0:
+        raise ChannelError(
+            f"stick ({u.source}, {u.t[0]:.1f}-{u.t[-1]:.1f} s) and response "
+            f"({y.source}, {y.t[0]:.1f}-{y.t[-1]:.1f} s) overlap for less than 1 s")
+    rate = min(MAX_RATE_HZ, y.rate if y.rate > 0 else MAX_RATE_HZ)
+    dt = round(1.0 / rate, 4)
+    n = int(math.floor((t1 - t0) / dt + 1e-9)) + 1
+    if n > 50_000_000:
+        raise ChannelError(f"the data span {t1 - t0:.3g} s at {1 / dt:.3g} Hz: corrupt "
+                           "timestamps?")
+    t = t0 + dt * np.arange(n)
+    iu = np.clip(np.searchsorted(u.t, t, side="right") - 1, 0, u.t.size - 1)
+    uu = u.v[iu].astype(float)
+    yy = np.interp(t, y.t, y.v.astype(float))
+    valid = _covered(u.t, t) & _covered(y.t, t)
+    warnings = []
+    if valid.mean() < 0.95:
+        warnings.append(f"{100 * (1 - valid.mean()):.0f} % of {t1 - t0:.0f} s lie in data gaps")
+    armed_fraction = None
+    if armed is not None and armed.t.size:
+        ia = np.clip(np.searchsorted(armed.t, t, side="right") - 1, 0, armed.t.size - 1)
+        is_armed = armed.v[ia] > 0.5
+        armed_fraction = float(is_armed.mean())
+        if armed_fraction < 1.0:
+            warnings.append(f"vehicle disarmed for {100 * (1 - armed_fraction):.0f} % of the "
+                            f"{t1 - t0:.0f} s (left out)")
+        valid &= is_armed
+    if y.rate < 2.0:
+        warnings.append(f"response {y.source} is sampled at only {y.rate:.1f} Hz")
+    segs = find_segments(t, uu, valid, **(segment_kw or {}))
+    return Channel(name, t, uu, yy, dt, y_unit, f"u: {u.source}; y: {y.source}", valid, segs,
+                   warnings, armed_fraction=armed_fraction)
+
+
+def _covered(ts: np.ndarray, grid: np.ndarray) -> np.ndarray:
+    """True where grid points fall inside a sampling gap no longer than max(1 s, 4 median dt)."""
+    if ts.size < 2:
+        return np.zeros(grid.size, bool)
+    max_gap = max(1.0, 4.0 * float(np.median(np.diff(ts))))
+    i = np.searchsorted(ts, grid, side="right")
+    prev = ts[np.clip(i - 1, 0, ts.size - 1)]
+    nxt = ts[np.clip(i, 0, ts.size - 1)]
+    inside = (i > 0) & ((i < ts.size) | (grid <= ts[-1] + 1e-9))
+    gap = np.where(i < ts.size, nxt - prev, 0.0)
+    return inside & (gap <= max_gap)
+
+

@@ -1,0 +1,91 @@
+"""Series (one signal as logged) and Channel (stick and response on one uniform grid)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from mavid.channels.spec import U_UNIT
+
+
+@dataclass
+class Series:
+    """One signal: t [s since log start, increasing], values, and where it came from."""
+
+    t: np.ndarray
+    v: np.ndarray
+    source: str
+    vehicle_clock: bool = True  # False: tlog arrival time (jittery, possibly bursty)
+
+    @property
+    def rate(self) -> float:
+        """Median sample rate [Hz] (0 for fewer than 2 samples)."""
+        if self.t.size < 2:
+            return 0.0
+        d = np.median(np.diff(self.t))
+        return float(1.0 / d) if d > 0 else 0.0
+
+    def active(self) -> bool:
+        return self.t.size > 1 and float(np.nanstd(self.v)) > 1e-3
+
+
+@dataclass
+class Channel:
+    """Stick u [-1..1] and response y [y_unit] on the uniform grid t [s since log start].
+
+    valid: False where either signal has a gap; segments: (t0, t1) windows [s] with useful stick
+    excitation, inside valid data.
+    """
+
+    name: str
+    t: np.ndarray
+    u: np.ndarray
+    y: np.ndarray
+    dt: float
+    y_unit: str
+    source: str
+    valid: np.ndarray
+    segments: list[tuple[float, float]] = field(default_factory=list)
+    warnings: list[str] = field(default_factory=list)
+    u_unit: str = U_UNIT
+    armed_fraction: float | None = None  # share of the overlap with the vehicle armed (if known)
+
+    @property
+    def units(self) -> dict[str, str]:
+        return {"u": self.u_unit, "y": self.y_unit, "t": "s"}
+
+    @property
+    def duration(self) -> float:
+        return float(self.t[-1] - self.t[0]) if self.t.size else 0.0
+
+    def window(self, t0: float | None = None, t1: float | None = None
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(t, u, y) of the longest valid stretch inside [t0, t1]."""
+        lo = self.t[0] if t0 is None else t0
+        hi = self.t[-1] if t1 is None else t1
+        m = (self.t >= lo - 1e-9) & (self.t <= hi + 1e-9) & self.valid
+        if not m.any():
+            return self.t[:0], self.u[:0], self.y[:0]
+        d = np.diff(np.concatenate([[0], m.astype(np.int8), [0]]))
+        starts, stops = np.flatnonzero(d == 1), np.flatnonzero(d == -1)
+        k = int(np.argmax(stops - starts))
+        sl = slice(starts[k], stops[k])
+        return self.t[sl], self.u[sl], self.y[sl]
+
+
+
+def clean(t: np.ndarray, v: np.ndarray, source: str) -> Series:
+    """Finite samples, sorted by time, duplicate times dropped (the later sample kept)."""
+    t = np.asarray(t, dtype=float)
+    v = np.asarray(v, dtype=float)
+    ok = np.isfinite(t) & np.isfinite(v)
+    t, v = t[ok], v[ok]
+    order = np.argsort(t, kind="stable")
+    t, v = t[order], v[order]
+    if t.size > 1:
+        keep = np.r_[t[1:] != t[:-1], True]
+        t, v = t[keep], v[keep]
+    return Series(t, v, source)
+
+
