@@ -1,5 +1,5 @@
 # mavid firmware core: host libraries (ctypes), 24-hour drift check, and the target harness
-# for Cortex-M7 (QEMU) and ATmega2560 (simavr). mavid/firmware.py drives this file.
+# for Cortex-M7 (QEMU) and ATmega2560 (simavr). mavid/bench/firmware_driver.py drives this file.
 #   make host                       shared libraries + long_flight (float and double)
 #   make m7 SAMPLES=path/samples.h  Cortex-M7 harness ELF (+ host harness, same samples)
 #   make avr SAMPLES=path/samples.h ATmega2560 harness ELF

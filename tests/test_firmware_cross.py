@@ -16,7 +16,7 @@ import subprocess
 import numpy as np
 import pytest
 
-from mavid import firmware
+from mavid.bench import firmware_driver as firmware
 
 pytestmark = pytest.mark.cross
 

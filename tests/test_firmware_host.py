@@ -17,11 +17,11 @@ import numpy as np
 import pytest
 
 import sitl
-from mavid import firmware
-from mavid.experiment import paper_trials
+from mavid.bench import firmware_driver as firmware
 from mavid.identify.linsolve import cramer2
 from mavid.identify.paper import smooth, sums
 from mavid.online import OnlineConfig, filter_coefficients
+from sitl.experiment import paper_trials
 
 pytestmark = pytest.mark.skipif(shutil.which("make") is None or shutil.which("gcc") is None,
                                 reason="host C toolchain (make, gcc) not installed")

@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 from mavid.errors import DataError, IdentificationError
-from mavid.experiment import paper_trials
 from mavid.identify import identify
 from mavid.model import SecondOrder
+from sitl.experiment import paper_trials
 
 DT = 0.005
 

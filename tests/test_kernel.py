@@ -8,11 +8,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mavid.experiment import paper_trials
 from mavid.identify import identify, kernel
 from mavid.identify.srivc import Problem, solve_sums
 from mavid.identify.svf import Prefilter
 from mavid.model import SecondOrder
+from sitl.experiment import paper_trials
 
 pytestmark = pytest.mark.skipif(not kernel.available(),
                                 reason="C kernel not built (no compiler at install)")

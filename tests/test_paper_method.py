@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from mavid.errors import IdentificationError
-from mavid.experiment import paper_trials
 from mavid.identify import identify, paper
+from sitl.experiment import paper_trials
 
 
 def test_hand_computed_small_case():

@@ -11,8 +11,8 @@ import pytest
 
 from mavid.bench.table2 import run_bench, summary
 from mavid.errors import LogFormatError
-from mavid.experiment import paper_trials
 from mavid.trials import looks_like_trial, read_trial, write_trial
+from sitl.experiment import paper_trials
 
 
 def run_cli(*args: str) -> subprocess.CompletedProcess:

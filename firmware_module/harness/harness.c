@@ -1,6 +1,6 @@
 /*
  * Target harness: 7 channels at once through the core, fed with recorded samples compiled
- * in (samples.h, written by mavid/firmware.py), printing estimates as float bit patterns so
+ * in (samples.h, written by mavid/bench/firmware_driver.py), printing estimates as float bit patterns so
  * the host can compare targets bit for bit. Platform hooks in plat.h (host, Cortex-M7, AVR).
  *
  * Output lines:

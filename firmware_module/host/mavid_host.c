@@ -5,7 +5,7 @@
 
 #include "mavid_id.h"
 
-#define NOUT 16 /* doubles per estimate row, see mavid/firmware.py ESTIMATE_FIELDS */
+#define NOUT 16 /* doubles per estimate row, see mavid/bench/firmware_driver.py ESTIMATE_FIELDS */
 
 static void set_params(mavid_params *p, const double *v)
 {

@@ -18,7 +18,7 @@ from pathlib import Path
 
 from rich.table import Table
 
-from mavid import firmware
+from mavid.bench import firmware_driver as firmware
 from mavid.console import console as make_console
 from mavid.errors import MavidError
 

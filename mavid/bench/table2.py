@@ -15,9 +15,9 @@ from rich.table import Table
 
 from mavid.console import console as make_console
 from mavid.errors import MavidError
-from mavid.experiment import ATTEMPTS, OPERATORS, SUBSTEPS, T_TRUE, ZETAS, paper_trials
 from mavid.identify import identify, kernel
 from mavid.trials import write_trial
+from sitl.experiment import ATTEMPTS, OPERATORS, SUBSTEPS, T_TRUE, ZETAS, paper_trials
 
 HELP = "reproduce the paper's Table 2 (500 operator trials) for paper/default/oe methods"
 METHODS = ("paper", "default", "oe")

@@ -84,7 +84,7 @@ def run(args: argparse.Namespace) -> int:
             raise DataError(f"cannot write --tlog {args.tlog}: {exc.strerror}") from None
     con = console()
     if args.mavsdk:
-        from mavid.live_mavsdk import MavsdkLink
+        from mavid.live.mavsdk import MavsdkLink
 
         mav = MavsdkLink(args.connection)
     else:
