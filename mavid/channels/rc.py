@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from mavid.channels.spec import AXES, MAV_TYPE_SUBMARINE
+from mavid.channels.spec import AXES
+from mavid.logs.vehicle import MAV_TYPE_SUBMARINE
 
 
 def rc_defaults(vehicle_type: int | None) -> dict[str, int]:

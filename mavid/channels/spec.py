@@ -18,4 +18,3 @@ SPEC: dict[str, tuple[str, float, str, str]] = {
     "vy": ("roll", 1.0, "vy", "m/s"),
 }
 AXES = ("roll", "pitch", "throttle", "yaw")
-MAV_TYPE_SUBMARINE = 12

@@ -10,6 +10,7 @@ from mavid.channels.clock import boot_to_arrival
 from mavid.channels.series import Series, clean
 from mavid.channels.sources import Sources, heading_frame
 from mavid.logs.flightlog import FlightLog, MessageTable
+from mavid.logs.vehicle import MAV_AUTOPILOT_INVALID
 
 
 class TlogSources(Sources):
@@ -100,7 +101,7 @@ class TlogSources(Sources):
         if hb is None or "base_mode" not in hb.fields or hb.srcsys is None:
             return None
         # the autopilot's own heartbeat (cameras etc. of the same system send INVALID = 8)
-        hb = hb.select((hb.srcsys == self.sysid) & (hb["autopilot"] != 8))
+        hb = hb.select((hb.srcsys == self.sysid) & (hb["autopilot"] != MAV_AUTOPILOT_INVALID))
         if len(hb) < 1:
             return None
         comp = Counter(hb.srccomp.tolist()).most_common(1)[0][0]

@@ -307,7 +307,7 @@ def _events(tables: dict[str, MessageTable], mav_type: int | None) -> list[LogEv
                                    {"id": int(i)}))
     cmd = tables.get("CMD")
     if cmd is not None:
-        from mavid.logs import command_events
+        from mavid.logs.events import command_events
 
         events.extend(command_events(cmd, "CId"))
     msg = tables.get("MSG")

@@ -115,7 +115,7 @@ def _events(ulog, tables: dict[str, MessageTable]) -> list[LogEvent]:
               for m in ulog.logged_messages]
     cmd = tables.get("vehicle_command")
     if cmd is not None:
-        from mavid.logs import command_events
+        from mavid.logs.events import command_events
 
         events.extend(command_events(cmd, "command"))
     st = tables.get("vehicle_status")
