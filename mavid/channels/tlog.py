@@ -7,6 +7,20 @@ from collections import Counter
 import numpy as np
 
 from mavid.channels.clock import boot_to_arrival
+from mavid.channels.mavlink import (
+    ATTITUDE_FIELDS,
+    POSITION_FIELDS,
+    POSITION_MESSAGES,
+    RC_MESSAGES,
+    VELOCITY_MESSAGES,
+    attitude_response,
+    manual_control_sticks,
+    manual_control_z_range,
+    position_response,
+    rc_stick,
+    rc_stick_channel,
+    velocity_label,
+)
 from mavid.channels.series import Series, clean
 from mavid.channels.sources import Sources, heading_frame
 from mavid.logs.flightlog import FlightLog, MessageTable
@@ -54,21 +68,24 @@ class TlogSources(Sources):
         return s
 
     def stick_candidates(self, axis: str) -> list[Series]:
-        tabs = []
-        for name, pattern in (("RC_CHANNELS", "chan{n}_raw"), ("RC_CHANNELS_RAW", "chan{n}_raw")):
-            tab = self.tab(name)
-            if tab is not None:
-                tabs.append((tab, pattern, name))
         params = self.log.params
-        flavour = "px4" if "RC_MAP_ROLL" in params and "RCMAP_ROLL" not in params else "ardupilot"
-        out = self.rc_candidates(tabs, axis, flavour)
+        ch, notes = rc_stick_channel(axis, params, self.log.vehicle_type)
+        self.notes.extend(n for n in notes if n not in self.notes)
+        out = []
+        for name in RC_MESSAGES:
+            tab = self.tab(name)
+            f = f"chan{ch}_raw"
+            if tab is not None and f in tab.fields:
+                out.append(clean(self.time(tab), rc_stick(tab[f], ch, axis, params),
+                                 f"{name}.{f} (RC{ch})"))
         mc = self.manual_control()
         if mc is not None:
             out.append(mc[axis])
         return out
 
-    def manual_control(self) -> dict[str, Series] | None:
-        """MANUAL_CONTROL aimed at the vehicle (usually sent by the GCS, system 255)."""
+    def manual_control_table(self) -> MessageTable | None:
+        """MANUAL_CONTROL aimed at the vehicle (usually sent by the GCS, system 255), from its
+        most frequent sender."""
         tab = self.log.messages.get("MANUAL_CONTROL")
         if tab is None or len(tab) < 2:
             return None
@@ -80,21 +97,15 @@ class TlogSources(Sources):
         if tab.srcsys is not None:
             src = Counter(tab.srcsys.tolist()).most_common(1)[0][0]
             tab = tab.select(tab.srcsys == src)
-        def axis(field: str, scale: float, offset: float = 0.0) -> np.ndarray:
-            raw = tab[field].astype(float)
-            raw = np.where(np.abs(raw) > 1000, np.nan, raw)  # INT16_MAX marks an unused axis
-            return np.clip((raw - offset) / scale, -1.0, 1.0)
+        return tab
 
-        z = tab["z"].astype(float)
-        z_ok = z[np.abs(z) <= 1000]
-        # ArduPilot's z is 0..1000 with 500 = neutral; the MAVLink spec allows -1000..1000
-        zoff, zscale = (500.0, 500.0) if z_ok.size and z_ok.min() >= 0 else (0.0, 1000.0)
-        return {
-            "roll": self.series(tab, axis("y", 1000.0), "MANUAL_CONTROL.y"),
-            "pitch": self.series(tab, -axis("x", 1000.0), "-MANUAL_CONTROL.x"),
-            "yaw": self.series(tab, axis("r", 1000.0), "MANUAL_CONTROL.r"),
-            "throttle": self.series(tab, axis("z", zscale, zoff), "MANUAL_CONTROL.z"),
-        }
+    def manual_control(self) -> dict[str, Series] | None:
+        tab = self.manual_control_table()
+        if tab is None:
+            return None
+        sticks = manual_control_sticks(tab["x"], tab["y"], tab["z"], tab["r"],
+                                       manual_control_z_range(tab["z"]))
+        return {axis: self.series(tab, v, label) for axis, (v, label) in sticks.items()}
 
     def armed(self) -> Series | None:
         hb = self.log.messages.get("HEARTBEAT")
@@ -113,39 +124,26 @@ class TlogSources(Sources):
         return None if att is None else self.series(att, att["yaw"], "ATTITUDE.yaw")
 
     def response_candidates(self, name: str) -> list[Series]:
-        att = self.tab("ATTITUDE")
-        gpi = self.tab("GLOBAL_POSITION_INT")
-        lpn = self.tab("LOCAL_POSITION_NED")
-        hud = self.tab("VFR_HUD")
         out: list[Series] = []
-        if name in ("roll", "pitch", "yaw_rate"):
+        if name in ATTITUDE_FIELDS:
+            att = self.tab("ATTITUDE")
             if att is not None:
-                f = {"roll": "roll", "pitch": "pitch", "yaw_rate": "yawspeed"}[name]
-                out.append(self.series(att, np.degrees(att[f].astype(float)),
-                                  f"ATTITUDE.{f}"))
-        elif name == "altitude":
-            if gpi is not None:
-                out.append(self.series(gpi, gpi["relative_alt"] * 1e-3,
-                                  "GLOBAL_POSITION_INT.relative_alt"))
-            if lpn is not None:
-                out.append(self.series(lpn, -lpn["z"], "-LOCAL_POSITION_NED.z"))
-            if hud is not None:
-                out.append(self.series(hud, hud["alt"], "VFR_HUD.alt"))
-        elif name == "climb_rate":
-            if gpi is not None:
-                out.append(self.series(gpi, -gpi["vz"] * 1e-2, "-GLOBAL_POSITION_INT.vz"))
-            if lpn is not None:
-                out.append(self.series(lpn, -lpn["vz"], "-LOCAL_POSITION_NED.vz"))
-            if hud is not None:
-                out.append(self.series(hud, hud["climb"], "VFR_HUD.climb"))
+                out.append(self.series(att, *attitude_response(name, att[ATTITUDE_FIELDS[name]])))
+        elif name in ("altitude", "climb_rate"):
+            for typ in POSITION_MESSAGES:
+                tab = self.tab(typ)
+                if tab is not None:
+                    field = POSITION_FIELDS[typ][name][0]
+                    out.append(self.series(tab, *position_response(typ, name, tab[field])))
         elif name in ("vx", "vy"):
             yaw = self.yaw()
-            for tab, scale, label in ((lpn, 1.0, "LOCAL_POSITION_NED.vx/vy"),
-                                      (gpi, 1e-2, "GLOBAL_POSITION_INT.vx/vy")):
+            for typ in VELOCITY_MESSAGES:
+                tab = self.tab(typ)
                 if tab is None:
                     continue
-                fr = heading_frame(self.time(tab), tab["vx"] * scale, tab["vy"] * scale, yaw,
-                                    label)
+                vn = position_response(typ, "vn", tab[POSITION_FIELDS[typ]["vn"][0]])[0]
+                ve = position_response(typ, "ve", tab[POSITION_FIELDS[typ]["ve"][0]])[0]
+                fr = heading_frame(self.time(tab), vn, ve, yaw, velocity_label(typ))
                 if fr is not None:
                     out.append(fr[0] if name == "vx" else fr[1])
         return out
