@@ -57,7 +57,7 @@ class ChannelResult:
         if self.result is None:
             d: dict = {"name": self.name, "error": self.error or "not identifiable"}
             if self.channel is not None:
-                d["source"] = self.channel.source
+                d["source"] = str(self.channel.source)
             if self.warnings:
                 d["warnings"] = list(self.warnings)
             return d
@@ -67,7 +67,7 @@ class ChannelResult:
         d["warnings"] = list(self.warnings) + list(r.get("warnings", []))
         ch = self.channel
         d["units"] = ch.units if ch is not None else {}
-        d["source"] = ch.source if ch is not None else ""
+        d["source"] = str(ch.source) if ch is not None else ""
         d["dt"] = ch.dt if ch is not None else None
         d["segments"] = {"found": self.n_segments, "identified": self.n_identified,
                          "agree": self.n_agree}
@@ -192,7 +192,7 @@ def identify_channel(name: str, ch: Channel | ChannelError, *, t0: float | None 
             return out
     yv = ch.y[ch.valid]
     if yv.size and float(np.ptp(yv)) <= 1e-9 * max(1.0, float(np.abs(yv).max())):
-        resp = ch.source.split("; y: ")[-1]
+        resp = ch.source.y
         out.error = f"not identifiable: the response ({resp}) is constant ({yv[0]:g} {ch.y_unit})"
         return out
     out.n_segments = len(segs)
@@ -239,7 +239,7 @@ def _fmt_window(t0: float | None, t1: float | None) -> str:
 
 
 def _no_excitation_reason(ch: Channel) -> str:
-    stick = ch.source.split(";")[0].removeprefix("u: ")
+    stick = ch.source.u
     if ch.armed_fraction == 0.0:
         n = max(round(DEFAULT_WINDOW / ch.dt), 2)
         peak = float(np.max(rolling_std(ch.u, n)))

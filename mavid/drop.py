@@ -84,7 +84,7 @@ def _num(d: dict, *keys: str) -> float | None:
     return None
 
 
-def _payload_servos(params: dict[str, float]) -> set[int]:
+def payload_servos(params: dict[str, float]) -> set[int]:
     out = {int(v) for k, v in params.items() if k == "SIM_PLD_SERVO"}
     out |= {int(m.group(1)) for k, v in params.items()
             if (m := re.fullmatch(r"SERVO(\d+)_FUNCTION", k)) and v == SERVO_FUNCTION_GRIPPER}
@@ -127,7 +127,7 @@ def is_release(ev: LogEvent, servos: set[int]) -> str | None:
 
 def find_drop_event(log: FlightLog) -> DropEvent | None:
     """The first release the log records (commands win over acks and texts at equal times)."""
-    servos = _payload_servos(log.params)
+    servos = payload_servos(log.params)
     t0 = log_t0(log)
     rank = {"command": 0, "command_ack": 1, "event": 1, "statustext": 2}
     hits = []

@@ -11,6 +11,7 @@ from mavid.bench.analyze import TRUE_MODELS, write_synthetic_flight
 from mavid.channels import (
     CHANNELS,
     Channel,
+    Source,
     boot_to_arrival,
     calibrate_pwm,
     extract_channels,
@@ -42,7 +43,7 @@ def test_rc_channels_calibrated_with_log_params(rc_flight):
                        ("climb_rate", "throttle")):
         c = ch[name]
         assert isinstance(c, Channel), c
-        assert "RC_CHANNELS" in c.source
+        assert c.source.u_message == "RC_CHANNELS"
         assert held_error(c, flight.t, flight.sticks[axis]) < 0.01, name
         assert c.u.min() >= -1.0 and c.u.max() <= 1.0
     vx = ch["vx"]  # forward speed is driven by the forward stick = -pitch stick
@@ -85,7 +86,7 @@ def test_manual_control_from_gcs_is_the_pilot_input(tmp_path):
     ch = extract_channels(log, ["roll", "pitch", "climb_rate"])
     for name, axis in (("roll", "roll"), ("pitch", "pitch"), ("climb_rate", "throttle")):
         c = ch[name]
-        assert "MANUAL_CONTROL" in c.source
+        assert c.source.u_message == "MANUAL_CONTROL"
         assert held_error(c, flight.t, flight.sticks[axis]) < 0.01, name
     # the other vehicle's attitude is not mixed in
     assert np.std(ch["roll"].y) > 3.0
@@ -169,11 +170,12 @@ def test_find_segments_thresholds_and_validity():
 def test_dataflash_copter33_channels():
     ch = extract_channels(load(REFDATA / "dronekit-la-testdata__log171.bin"))
     roll = ch["roll"]
-    assert roll.source == "u: RCIN.C1 (RC1); y: ATT.Roll"
+    assert roll.source == Source("RCIN.C1 (RC1)", "ATT.Roll")
+    assert str(roll.source) == "u: RCIN.C1 (RC1); y: ATT.Roll"
     assert roll.t[0] > 30.0  # RCIN reads 0 (no RC) for the first ~30 s: not a stick value
-    assert ch["climb_rate"].source.endswith("CTUN.CRt")
+    assert ch["climb_rate"].source.y == "CTUN.CRt"
     assert np.abs(ch["climb_rate"].y).max() < 20.0  # cm/s scaled to m/s
-    assert ch["yaw_rate"].source.endswith("IMU.GyrZ")
+    assert ch["yaw_rate"].source.y == "IMU.GyrZ"
     assert all(isinstance(ch[n], Channel) and ch[n].segments for n in CHANNELS)
 
 
@@ -182,7 +184,7 @@ def test_ardusub_manual_control_window():
     log = load(REFDATA / "ardusub_log_tools__small.tlog")
     ch = extract_channels(log, ["yaw_rate", "pitch"])
     c = ch["yaw_rate"]
-    assert c.source.startswith("u: MANUAL_CONTROL.r")
+    assert c.source.u == "MANUAL_CONTROL.r"
     # MANUAL_CONTROL exists only while the joystick is active (61 s of 263 s)
     assert 55.0 < c.t[-1] - c.t[0] < 65.0 and c.t[0] > 190.0
     assert ch["pitch"].u.min() == -1.0 and ch["pitch"].u.max() == 1.0

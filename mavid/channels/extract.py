@@ -6,7 +6,8 @@ import numpy as np
 
 from mavid.channels.dataflash import DataflashSources
 from mavid.channels.grid import build_channel
-from mavid.channels.series import Channel, Series, clean
+from mavid.channels.mavlink import unwrap_roll
+from mavid.channels.series import Channel, Series, Source, clean
 from mavid.channels.spec import CHANNELS, SPEC, TEXT_CHANNEL
 from mavid.channels.tlog import TlogSources
 from mavid.channels.ulog import UlogSources
@@ -39,20 +40,28 @@ def extract_channels(log: FlightLog, names: list[str] | tuple[str, ...] | None =
     src = builder(log)
     out: dict[str, Channel | ChannelError] = {}
     for name in names:
-        axis, sign, resp, unit = SPEC[name]
+        axis, _, resp, _ = SPEC[name]
         try:
-            stick = src.stick(axis)
-            y = src.response(resp)
-            if resp == "roll":  # rolls through +-180 deg (flips) stay continuous
-                y = Series(y.t, np.unwrap(y.v, period=360.0), y.source, y.vehicle_clock)
-            if sign != 1.0:
-                label = stick.source[1:] if stick.source.startswith("-") else "-" + stick.source
-                stick = Series(stick.t, sign * stick.v, label, stick.vehicle_clock)
-            out[name] = build_channel(name, stick, y, unit, segment_kw or {}, src.armed())
+            out[name] = channel_from(name, src.stick(axis), src.response(resp),
+                                     armed=src.armed(), segment_kw=segment_kw)
             out[name].warnings[:0] = src.notes_for(axis, resp)
         except ChannelError as exc:
             out[name] = exc
     return out
+
+
+def channel_from(name: str, stick: Series, response: Series, *, armed: Series | None = None,
+                 segment_kw: dict | None = None) -> Channel:
+    """One channel from its stick axis and response as logged (both paths, batch and live):
+    roll made continuous, the channel's stick sign applied, both put on one grid."""
+    axis, sign, resp, unit = SPEC[name]
+    y = response
+    if resp == "roll":  # rolls through +-180 deg (flips) stay continuous
+        y = Series(y.t, unwrap_roll(y.v), y.source, y.vehicle_clock)
+    if sign != 1.0:
+        label = stick.source[1:] if stick.source.startswith("-") else "-" + stick.source
+        stick = Series(stick.t, sign * stick.v, label, stick.vehicle_clock)
+    return build_channel(name, stick, y, unit, segment_kw or {}, armed)
 
 
 
@@ -69,7 +78,7 @@ def _text_channel(log: FlightLog, segment_kw: dict) -> Channel | ChannelError:
         # a uniform trial is used as it is, over its whole length (the paper's single transient)
         ch.t, ch.u, ch.y, ch.dt = us.t, us.v, ys.v, float(d[0])
         ch.valid = np.ones(us.t.size, bool)
-        ch.source = "trial columns u, y"
+        ch.source = Source("trial u", "trial y", text="trial columns u, y")
         ch.segments = [(float(us.t[0]), float(us.t[-1]))]
     return ch
 

@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-from mavid.channels.series import Channel, Series
+from mavid.channels.series import Channel, Series, Source
 from mavid.channels.spec import MAX_RATE_HZ
 from mavid.errors import ChannelError
 from mavid.segments import find_segments
@@ -52,7 +52,7 @@ def build_channel(name: str, u: Series, y: Series, y_unit: str,
     if y.rate < 2.0:
         warnings.append(f"response {y.source} is sampled at only {y.rate:.1f} Hz")
     segs = find_segments(t, uu, valid, **(segment_kw or {}))
-    return Channel(name, t, uu, yy, dt, y_unit, f"u: {u.source}; y: {y.source}", valid, segs,
+    return Channel(name, t, uu, yy, dt, y_unit, Source(u.source, y.source), valid, segs,
                    warnings, armed_fraction=armed_fraction)
 
 

@@ -32,6 +32,12 @@ POSITION_MESSAGES = ("GLOBAL_POSITION_INT", "LOCAL_POSITION_NED", "VFR_HUD")
 VELOCITY_MESSAGES = ("LOCAL_POSITION_NED", "GLOBAL_POSITION_INT")
 ATTITUDE_FIELDS = {"roll": "roll", "pitch": "pitch", "yaw_rate": "yawspeed"}
 MANUAL_CONTROL_UNUSED = 1000  # |value| above this (INT16_MAX) marks an unused axis
+MAV_MODE_FLAG_SAFETY_ARMED = 128
+
+
+def armed_of(base_mode):
+    """HEARTBEAT.base_mode -> armed (bool, or a bool array)."""
+    return (np.asarray(base_mode).astype(np.int64) & MAV_MODE_FLAG_SAFETY_ARMED) > 0
 
 
 # -- sticks -----------------------------------------------------------------------------------

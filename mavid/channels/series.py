@@ -30,6 +30,32 @@ class Series:
         return self.t.size > 1 and float(np.nanstd(self.v)) > 1e-3
 
 
+@dataclass(frozen=True)
+class Source:
+    """Where a channel's stick (u) and response (y) came from, as their Series labels:
+    'MESSAGE.field', '-' in front when negated, notes after a space (' (RC3)', ' -> forward')."""
+
+    u: str
+    y: str
+    text: str | None = None  # one description instead (a text trial's columns)
+
+    def __str__(self) -> str:
+        return self.text or f"u: {self.u}; y: {self.y}"
+
+    @staticmethod
+    def message_of(label: str) -> str:
+        """The message (table) name of a label: '-LOCAL_POSITION_NED.z' -> 'LOCAL_POSITION_NED'."""
+        return label.lstrip("-").split(" ")[0].split(".")[0]
+
+    @property
+    def u_message(self) -> str:
+        return self.message_of(self.u)
+
+    @property
+    def y_message(self) -> str:
+        return self.message_of(self.y)
+
+
 @dataclass
 class Channel:
     """Stick u [-1..1] and response y [y_unit] on the uniform grid t [s since log start].
@@ -44,7 +70,7 @@ class Channel:
     y: np.ndarray
     dt: float
     y_unit: str
-    source: str
+    source: Source
     valid: np.ndarray
     segments: list[tuple[float, float]] = field(default_factory=list)
     warnings: list[str] = field(default_factory=list)

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from mavid.channels.mavlink import heading_rotation
 from mavid.channels.rc import calibrate_pwm, rc_map
 from mavid.channels.series import Series, clean
 from mavid.errors import ChannelError
@@ -119,8 +120,7 @@ def heading_frame(t: np.ndarray, vn: np.ndarray, ve: np.ndarray, yaw: Series | N
         return None
     vn, ve = np.asarray(vn, dtype=float), np.asarray(ve, dtype=float)
     psi = np.interp(t, yaw.t, np.unwrap(yaw.v))
-    fwd = vn * np.cos(psi) + ve * np.sin(psi)
-    right = -vn * np.sin(psi) + ve * np.cos(psi)
+    fwd, right = heading_rotation(vn, ve, psi)
     return (clean(t, fwd, f"{label} -> forward"), clean(t, right, f"{label} -> right"))
 
 

@@ -13,6 +13,7 @@ from mavid.channels.mavlink import (
     POSITION_MESSAGES,
     RC_MESSAGES,
     VELOCITY_MESSAGES,
+    armed_of,
     attitude_response,
     manual_control_sticks,
     manual_control_z_range,
@@ -107,17 +108,23 @@ class TlogSources(Sources):
                                        manual_control_z_range(tab["z"]))
         return {axis: self.series(tab, v, label) for axis, (v, label) in sticks.items()}
 
-    def armed(self) -> Series | None:
+    def heartbeat_table(self) -> MessageTable | None:
+        """The autopilot's own HEARTBEATs (cameras etc. of the same system send autopilot
+        MAV_AUTOPILOT_INVALID), from its most frequent component."""
         hb = self.log.messages.get("HEARTBEAT")
         if hb is None or "base_mode" not in hb.fields or hb.srcsys is None:
             return None
-        # the autopilot's own heartbeat (cameras etc. of the same system send INVALID = 8)
         hb = hb.select((hb.srcsys == self.sysid) & (hb["autopilot"] != MAV_AUTOPILOT_INVALID))
         if len(hb) < 1:
             return None
         comp = Counter(hb.srccomp.tolist()).most_common(1)[0][0]
-        hb = hb.select(hb.srccomp == comp)
-        return clean(hb.t_log - self.t0, (hb["base_mode"] & 128) > 0, "HEARTBEAT.base_mode")
+        return hb.select(hb.srccomp == comp)
+
+    def armed(self) -> Series | None:
+        hb = self.heartbeat_table()
+        if hb is None:
+            return None
+        return clean(hb.t_log - self.t0, armed_of(hb["base_mode"]), "HEARTBEAT.base_mode")
 
     def yaw(self) -> Series | None:
         att = self.tab("ATTITUDE")

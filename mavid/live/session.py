@@ -25,153 +25,49 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from collections import deque
+from dataclasses import dataclass
 
-import numpy as np
-
-from mavid.channels import CHANNELS, SPEC, Series, build_channel, calibrate_pwm
+from mavid.channels import CHANNELS
 from mavid.detect import DetectorConfig, OnlineChangeDetector
-from mavid.drop import MAV_CMD_DO_GRIPPER, RELEASE_TEXT, analyse_drop, detect_drop
+from mavid.drop import analyse_drop, detect_drop, is_release, payload_servos
 from mavid.errors import ChannelError
+from mavid.live.extract import LiveExtractor
+from mavid.logs.events import mav_cmd_names, text_of
+from mavid.logs.flightlog import LogEvent
 from mavid.online import OnlineConfig, OnlineEstimator
 
-MAV_AUTOPILOT_INVALID = 8
-MAV_TYPE_GCS = 6
 #: SVF bandwidth [rad/s] per channel (near 1/T of a small multicopter).
 BANDWIDTH = {"roll": 4.0, "pitch": 4.0, "yaw_rate": 6.0, "altitude": 1.2, "climb_rate": 1.5,
              "vx": 1.3, "vy": 1.3}
-ALT_SOURCES = ("GLOBAL_POSITION_INT", "LOCAL_POSITION_NED", "VFR_HUD")
-VEL_SOURCES = ("LOCAL_POSITION_NED", "GLOBAL_POSITION_INT")
 CONFIRM_EVERY = 5.0  # s between offline confirmations of online alarms
+MIN_SAMPLES = 20  # samples of a channel before it goes into a drop report
+PRELOCK = 5000  # messages kept from before the vehicle's first HEARTBEAT
 
 
-@dataclass
-class Buffer:
-    """Every sample of one signal (for the batch drop report): t [s boot], value."""
-
-    t: list[float] = field(default_factory=list)
-    v: list[float] = field(default_factory=list)
-
-    def add(self, t: float, v: float) -> None:
-        if not self.t or t > self.t[-1]:
-            self.t.append(t)
-            self.v.append(v)
-
-    def series(self, source: str) -> Series:
-        return Series(np.asarray(self.t), np.asarray(self.v), source)
-
-
-class LiveExtractor:
-    """MAVLink messages -> (channel, t [s], u, y) samples on the vehicle clock."""
-
-    def __init__(self) -> None:
-        self.sysid: int | None = None
-        self.params: dict[str, float] = {}
-        self.reset()
-
-    def reset(self) -> None:
-        self.t_boot = math.nan  # latest vehicle time [s]
-        self.sticks: dict[str, float] = {}
-        self.stick_src: str | None = None
-        self.yaw: float | None = None
-        self.roll_prev: float | None = None
-        self.src: dict[str, str] = {}
-        self.stick_buf: dict[str, Buffer] = {}
-
-    def _axis_channel(self, axis: str) -> int:
-        defaults = {"roll": 1, "pitch": 2, "throttle": 3, "yaw": 4}
-        v = self.params.get("RCMAP_" + axis.upper())
-        return int(v) if v is not None and v >= 1 else defaults[axis]
-
-    def vehicle(self, msg) -> bool:
-        """True when msg comes from the vehicle (locks the sysid on its first HEARTBEAT)."""
-        src = msg.get_srcSystem()
-        if msg.get_type() == "HEARTBEAT" and self.sysid is None:
-            if msg.autopilot != MAV_AUTOPILOT_INVALID and msg.type != MAV_TYPE_GCS:
-                self.sysid = src
-        return self.sysid is not None and src == self.sysid
-
-    def clock(self, msg) -> bool:
-        """Advance the vehicle clock from time_boot_ms; False on a reboot (clock back > 1 s)."""
-        tb = getattr(msg, "time_boot_ms", None)
-        if tb is None:
-            return True
-        t = tb * 1e-3
-        back = math.isfinite(self.t_boot) and t < self.t_boot - 1.0
-        self.t_boot = t if not math.isfinite(self.t_boot) or t > self.t_boot or back \
-            else self.t_boot
-        return not back
-
-    def _stick(self, axis: str, value: float, t: float, src: str) -> None:
-        if not math.isfinite(value):
-            return
-        self.sticks[axis] = value
-        self.stick_src = src
-        self.stick_buf.setdefault(axis, Buffer()).add(t, value)
-
-    def feed(self, msg) -> list[tuple[str, float, float, float]]:
-        """Samples produced by one message of the vehicle (call clock() first)."""
-        typ = msg.get_type()
-        t = self.t_boot
-        out: list[tuple[str, float, float, float]] = []
-        if typ == "PARAM_VALUE":
-            name = msg.param_id.rstrip("\x00") if isinstance(msg.param_id, str) else ""
-            self.params[name] = float(msg.param_value)
-            return out
-        if not math.isfinite(t):
-            return out
-        if typ == "RC_CHANNELS" or (typ == "RC_CHANNELS_RAW" and self.stick_src != "RC_CHANNELS"):
-            for axis in ("roll", "pitch", "throttle", "yaw"):
-                ch = self._axis_channel(axis)
-                raw = getattr(msg, f"chan{ch}_raw", None)
-                if raw is not None:
-                    u = float(calibrate_pwm(np.array([raw], float), ch, axis, self.params)[0])
-                    self._stick(axis, u, t, typ)
-            return out
-        if typ == "ATTITUDE":
-            roll = math.degrees(msg.roll)
-            if self.roll_prev is not None:  # continuous through +-180 deg
-                roll = self.roll_prev + ((roll - self.roll_prev + 180.0) % 360.0 - 180.0)
-            self.roll_prev = roll
-            self.yaw = msg.yaw
-            ys = {"roll": roll, "pitch": math.degrees(msg.pitch),
-                  "yaw_rate": math.degrees(msg.yawspeed)}
-        elif typ in ALT_SOURCES:
-            ys = {}
-            if typ == "GLOBAL_POSITION_INT":
-                alt, climb = msg.relative_alt * 1e-3, -msg.vz * 1e-2
-                vn, ve = msg.vx * 1e-2, msg.vy * 1e-2
-            elif typ == "LOCAL_POSITION_NED":
-                alt, climb, vn, ve = -msg.z, -msg.vz, msg.vx, msg.vy
-            else:
-                alt, climb, vn, ve = msg.alt, msg.climb, None, None
-            for name, v in (("altitude", alt), ("climb_rate", climb)):
-                if self.src.setdefault(name, typ) == typ:
-                    ys[name] = v
-            if vn is not None and self.yaw is not None and \
-                    self.src.setdefault("vx", typ) == typ:
-                c, s = math.cos(self.yaw), math.sin(self.yaw)
-                ys["vx"] = vn * c + ve * s
-                ys["vy"] = -vn * s + ve * c
-        else:
-            return out
-        for name, y in ys.items():
-            axis, sign, _, _ = SPEC[name]
-            u = self.sticks.get(axis)
-            if u is not None and math.isfinite(y):
-                out.append((name, t, sign * u, float(y)))
-        return out
+def message_event(msg) -> LogEvent | None:
+    """A release-relevant message as the LogEvent a tlog gives (mavid.logs.telemetry), so one
+    rule (mavid.drop.is_release) reads both; t is left NaN."""
+    typ = msg.get_type()
+    kind = {"COMMAND_LONG": "command", "COMMAND_INT": "command", "COMMAND_ACK": "command_ack",
+            "STATUSTEXT": "statustext"}.get(typ)
+    if kind is None:
+        return None
+    if kind == "statustext":
+        return LogEvent(math.nan, kind, text_of(msg.text), {"severity": int(msg.severity)})
+    data = {k: v for k, v in msg.to_dict().items() if isinstance(v, int | float)}
+    data["srcsys"] = msg.get_srcSystem()
+    return LogEvent(math.nan, kind, mav_cmd_names().get(int(msg.command), str(msg.command)),
+                    data)
 
 
 @dataclass
 class ChannelState:
-    """One channel's estimator, detector and sample buffers."""
+    """One channel's estimator and detector (the samples are kept by the extractor)."""
 
     name: str
     est: OnlineEstimator
     det: OnlineChangeDetector
-    u: Buffer = field(default_factory=Buffer)
-    y: Buffer = field(default_factory=Buffer)
     n: int = 0
 
 
@@ -179,15 +75,16 @@ class LiveSession:
     """Everything a live connection keeps (see module docstring)."""
 
     def __init__(self, forgetting_time: float = 20.0, detect: bool = True,
-                 threshold: float | None = None):
+                 threshold: float | None = None, extractor: LiveExtractor | None = None):
         self.forgetting_time = forgetting_time
         self.detect = detect
         self.threshold = threshold
-        self.x = LiveExtractor()
+        self.x = extractor if extractor is not None else LiveExtractor()
         self.reports: list[dict] = []
         self.notices: list[str] = []
         self.n_messages = 0
         self.n_reboots = 0
+        self._prelock: deque = deque(maxlen=PRELOCK)
         self._new_boot()
 
     def _new_boot(self) -> None:
@@ -216,11 +113,25 @@ class LiveSession:
             return []
         self.n_messages += 1
         notes: list[str] = []
+        if self.x.sysid is None:
+            # before the vehicle's first HEARTBEAT nobody is known to be the vehicle: keep the
+            # messages, and take the vehicle's own once its sysid is locked (a tlog starts with
+            # its parameters and the first samples before a heartbeat)
+            if not self.x.vehicle(msg):
+                self._prelock.append(msg)
+                return notes
+            early, self._prelock = self._prelock, deque(maxlen=PRELOCK)
+            for m in early:
+                self._process(m, notes)
+        self._process(msg, notes)
+        return notes
+
+    def _process(self, msg, notes: list[str]) -> None:
         ev = self._release_event(msg)
         if not self.x.vehicle(msg):
             if ev and self.drop_t is None and math.isfinite(self.x.t_boot):
                 self._set_drop(self.x.t_boot, "event", ev, notes)
-            return notes
+            return
         if not self.x.clock(msg):
             self.n_reboots += 1
             if self.drop_t is not None:
@@ -233,28 +144,16 @@ class LiveSession:
         for name, t, u, y in self.x.feed(msg):
             st = self._state(name)
             st.est.update(t, u, y)
-            st.u.add(t, u)
-            st.y.add(t, y)
             st.n += 1
             if self.detect and self.drop_t is None and st.det.update(t, u, y) is not None:
                 self._pending_alarm = True
         if self._pending_alarm and self.drop_t is None and \
                 self.x.t_boot - self._last_confirm >= CONFIRM_EVERY:
             self._confirm(notes)
-        return notes
 
     def _release_event(self, msg) -> str | None:
-        typ = msg.get_type()
-        if typ in ("COMMAND_LONG", "COMMAND_INT") and msg.command == MAV_CMD_DO_GRIPPER \
-                and int(msg.param2) == 0:
-            return f"{typ} MAV_CMD_DO_GRIPPER release"
-        if typ == "COMMAND_ACK" and msg.command == MAV_CMD_DO_GRIPPER and msg.result == 0:
-            return "COMMAND_ACK of MAV_CMD_DO_GRIPPER (accepted)"
-        if typ == "STATUSTEXT":
-            text = msg.text.rstrip("\x00") if isinstance(msg.text, str) else ""
-            if RELEASE_TEXT.search(text):
-                return f'STATUSTEXT "{text}"'
-        return None
+        ev = message_event(msg)
+        return None if ev is None else is_release(ev, payload_servos(self.x.params))
 
     def _set_drop(self, t: float, source: str, detail: str, notes: list[str]) -> None:
         self.drop_t, self.drop_source, self.drop_detail = t, source, detail
@@ -270,21 +169,22 @@ class LiveSession:
         if det.detected:
             self._set_drop(det.t, "detected", f"change of dynamics detected (joint likelihood "
                            f"ratio {det.stat:.0f} > {det.threshold:.0f})", notes)
-            self._detection = det
 
     # -- read-outs --------------------------------------------------------------------------
     def channel_data(self) -> dict[str, object]:
-        """The buffers as mavid.channels.Channel objects (uniform grid, segments)."""
+        """Every channel with enough samples as mavid.channels.Channel (built as `mavid
+        analyze` builds it, from the samples received), or the ChannelError why not."""
         out: dict[str, object] = {}
         for name, st in self.channels.items():
-            if len(st.y.t) < 20:
+            if st.n < MIN_SAMPLES:
                 continue
-            unit = SPEC[name][3]
             try:
-                out[name] = build_channel(name, st.u.series("stick"),
-                                          st.y.series(self.x.src.get(name, "ATTITUDE")), unit)
+                ch = self.x.channel(name)
             except ChannelError as exc:
                 out[name] = exc
+                continue
+            if ch is not None:
+                out[name] = ch
         return out
 
     def rows(self) -> list[dict]:

@@ -498,30 +498,16 @@ def is_tlog(first_bytes: bytes | bytearray | memoryview | str | Path) -> bool:
 
 
 # -- pymavlink reference path -----------------------------------------------------------------
-def read_tlog_reference(path: str | Path, types: Iterable[str] | None = None,
-                        dialect: str = "ardupilotmega") -> TlogData:
-    """The same result built with pymavlink's mavlink_connection + recv_match loop.
-
-    pymavlink picks the MAVLink 1.0 definitions (no extension fields, fewer messages) when the
-    first packet of a log is MAVLink 1 unless MAVLINK20 is set, so it is set while opening: both
-    paths then use the MAVLink 2 definitions. BAD_DATA (CRC failures, bad prefixes) is counted,
-    never returned.
-    """
+def open_with_pymavlink(path: str | Path, dialect: str = "ardupilotmega"):
+    """pymavlink's reader of a tlog (mavutil.mavlogfile; recv_match() gives its messages with
+    _timestamp = the record's time [s]) with the MAVLink 2 definitions (see below)."""
     from pymavlink import mavutil
 
-    path = Path(path)
-    dia = load_dialect(dialect)
-    if isinstance(types, str):
-        types = [types]
-    wanted = None if types is None else set(types)
-    if wanted is not None:
-        for t in wanted:
-            dia.spec_of(t)
     old_env = os.environ.get("MAVLINK20")
     old_dialect = (mavutil.mavlink, mavutil.current_dialect)
     os.environ["MAVLINK20"] = "1"
     try:
-        conn = mavutil.mavlink_connection(str(path), dialect=dialect)
+        return mavutil.mavlink_connection(str(path), dialect=dialect)
     except OSError as exc:
         raise LogFormatError(f"{path}: cannot read the telemetry log ({exc.strerror})") from exc
     finally:
@@ -531,6 +517,26 @@ def read_tlog_reference(path: str | Path, types: Iterable[str] | None = None,
             os.environ.pop("MAVLINK20", None)
         else:
             os.environ["MAVLINK20"] = old_env
+
+
+def read_tlog_reference(path: str | Path, types: Iterable[str] | None = None,
+                        dialect: str = "ardupilotmega") -> TlogData:
+    """The same result built with pymavlink's mavlink_connection + recv_match loop.
+
+    pymavlink picks the MAVLink 1.0 definitions (no extension fields, fewer messages) when the
+    first packet of a log is MAVLink 1 unless MAVLINK20 is set, so it is set while opening: both
+    paths then use the MAVLink 2 definitions. BAD_DATA (CRC failures, bad prefixes) is counted,
+    never returned.
+    """
+    path = Path(path)
+    dia = load_dialect(dialect)
+    if isinstance(types, str):
+        types = [types]
+    wanted = None if types is None else set(types)
+    if wanted is not None:
+        for t in wanted:
+            dia.spec_of(t)
+    conn = open_with_pymavlink(path, dialect)
     rows: dict[str, list] = {}
     counts: Counter[str] = Counter()
     st = ParseStats()
