@@ -10,15 +10,11 @@ final report last; --tlog FILE records everything received (8-byte big-endian µ
 from __future__ import annotations
 
 import argparse
-import contextlib
 import json
-import math
 import sys
-import time
 
 HELP = "connect to a vehicle and identify its channels live, reporting a payload drop"
 REFRESH = 0.25  # s between table/JSON updates
-LINK_LOST = 2.0  # s without a message before the link is shown as lost
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -55,23 +51,12 @@ def table(session, status: str):
     return tab
 
 
-def _connect(conn: str):
-    from pymavlink import mavutil
-
-    from mavid.errors import DataError
-
-    try:
-        kw = {"autoreconnect": True} if conn.startswith("tcp:") else {}
-        return mavutil.mavlink_connection(conn, source_system=255, source_component=190, **kw)
-    except (OSError, ValueError) as exc:
-        raise DataError(f"cannot open MAVLink connection {conn!r}: {exc}") from None
-
-
 def run(args: argparse.Namespace) -> int:
     from mavid.console import console
     from mavid.drop_render import drop_table, readings
     from mavid.errors import DataError
-    from mavid.live import LiveSession, tlog_record
+    from mavid.live import LiveSession
+    from mavid.live.loop import connect, receive
 
     if args.duration is not None and not args.duration > 0:
         raise DataError(f"--duration must be > 0 s, got {args.duration}")
@@ -88,11 +73,7 @@ def run(args: argparse.Namespace) -> int:
 
         mav = MavsdkLink(args.connection)
     else:
-        mav = _connect(args.connection)
-    t_start = time.monotonic()
-    last_msg = t_start
-    last_hb = 0.0
-    next_refresh = t_start
+        mav = connect(args.connection)
     live = None
     if not args.json:
         from rich.live import Live
@@ -109,54 +90,26 @@ def run(args: argparse.Namespace) -> int:
             for line in readings(rep):
                 con.print(line)
 
+    def refresh(st) -> None:
+        if args.json:
+            line = {"t": st.t_vehicle, "link": "lost" if st.lost else "ok",
+                    "channels": session.rows()}
+            print(json.dumps(line, allow_nan=False), flush=True)
+        elif live is not None:
+            status = (f"{args.connection}: {st.n_messages} messages, "
+                      f"{'LINK LOST, ' if st.lost else ''}"
+                      f"vehicle t = {_fmt(st.t_vehicle, '.1f')} s, "
+                      f"drop: {_fmt(st.drop_t, '.2f')} {st.drop_source}")
+            live.update(table(session, status))
+
     try:
-        while True:
-            now = time.monotonic()
-            if args.duration is not None and now - t_start >= args.duration:
-                break
-            if now - last_hb >= 1.0:  # we are a GCS: vehicles stream to those they hear
-                try:
-                    mav.mav.heartbeat_send(6, 8, 0, 0, 4)
-                except OSError:
-                    pass
-                last_hb = now
-            try:
-                msg = mav.recv_match(blocking=True, timeout=0.05)
-            except (OSError, ConnectionError):
-                msg = None
-                time.sleep(0.05)
-            if msg is not None and msg.get_type() != "BAD_DATA":
-                last_msg = now
-                if tlog is not None:
-                    tlog.write(tlog_record(msg))
-                notes = session.handle(msg)
-                if "drop" in notes:
-                    rep = session.report()
-                    if rep is not None:
-                        emit_drop(rep)
-            if now >= next_refresh:
-                next_refresh = now + REFRESH
-                lost = now - last_msg > LINK_LOST
-                status = (f"{args.connection}: {session.n_messages} messages, "
-                          f"{'LINK LOST, ' if lost else ''}"
-                          f"vehicle t = {_fmt(session.x.t_boot, '.1f')} s, "
-                          f"drop: {_fmt(session.drop_t, '.2f')} {session.drop_source}")
-                if args.json:
-                    line = {"t": None if not math.isfinite(session.x.t_boot)
-                            else session.x.t_boot, "link": "lost" if lost else "ok",
-                            "channels": session.rows()}
-                    print(json.dumps(line, allow_nan=False), flush=True)
-                elif live is not None:
-                    live.update(table(session, status))
-    except KeyboardInterrupt:
-        pass
+        receive(mav, session, duration=args.duration, tlog=tlog, on_drop=emit_drop,
+                on_refresh=refresh, refresh=REFRESH)
     finally:
         if live is not None:
             live.stop()
         if tlog is not None:
             tlog.close()
-        with contextlib.suppress(Exception):  # a TCP link the vehicle closed has no port
-            mav.close()
     final = session.final_report()
     if args.json:
         print(json.dumps({"event": "final", **final}, allow_nan=False), flush=True)
