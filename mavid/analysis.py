@@ -96,6 +96,7 @@ class AnalysisReport:
             "duration": self.duration,
             "sysid": self.log.sysid,
             "vehicle_type": self.log.vehicle_type,
+            **_identity(self.log),
             "method": self.method,
             "parse": self.log.stats.summary(),
             "parse_notes": list(self.log.stats.notes),
@@ -104,6 +105,15 @@ class AnalysisReport:
         }
         d.update(self.sections)
         return json_safe(d)
+
+
+def _identity(log: FlightLog) -> dict:
+    """The board's unique id and where it came from (None when the log has none)."""
+    from mavid.logs.identity import board_uid
+
+    uid = board_uid(log)
+    return {"vehicle_uid": uid[0] if uid else None,
+            "vehicle_uid_source": uid[1] if uid else None}
 
 
 def add_section(report: AnalysisReport, name: str, value: object) -> None:

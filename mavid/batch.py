@@ -23,7 +23,9 @@ from mavid.errors import MavidError
 
 LOG_SUFFIXES = (".tlog", ".bin", ".ulg", ".ulog", ".txt", ".csv", ".px4log")
 PARAMS = ("T", "zeta", "k", "delay", "bias")
-COLUMNS = ("file", "sha256", "sysid", "vehicle_type", "format", "duration", "channel", "phase",
+VEHICLE_BY = ("uid", "sysid", "folder")
+COLUMNS = ("file", "sha256", "vehicle", "vehicle_uid", "sysid", "vehicle_type", "format",
+           "duration", "channel", "phase",
            "T", "T_lo", "T_hi", "zeta", "zeta_lo", "zeta_hi", "k", "k_lo", "k_hi", "delay",
            "bias", "fit_percent", "t_start", "t_end", "drop_t", "drop_source", "shift_T",
            "shift_zeta", "shift_k", "significant", "trustworthy", "error")
@@ -69,9 +71,22 @@ def _ci(d: dict, key: str) -> tuple[float | None, float | None]:
     return ci[0], ci[1]
 
 
+def vehicle_of(row: dict, by: str = "uid") -> str:
+    """The vehicle a row belongs to: by 'uid' (the board's unique id, else the sysid, else the
+    log's folder), 'sysid' (else the folder) or 'folder'."""
+    if by not in VEHICLE_BY:
+        raise MavidError(f"--vehicle-by must be one of {', '.join(VEHICLE_BY)}, not {by!r}")
+    if by == "uid" and row.get("vehicle_uid"):
+        return f"uid {row['vehicle_uid']}"
+    if by in ("uid", "sysid") and row.get("sysid") is not None:
+        return f"sysid {row['sysid']}"
+    return f"folder {os.path.dirname(row.get('file') or '') or '.'}"
+
+
 def rows_for(path: str, digest: str, report: dict) -> list[dict]:
     """One row per channel (x pre/post with a drop) from an analyze report dictionary."""
-    base = {"file": path, "sha256": digest, "sysid": report.get("sysid"),
+    base = {"file": path, "sha256": digest, "vehicle_uid": report.get("vehicle_uid"),
+            "sysid": report.get("sysid"),
             "vehicle_type": report.get("vehicle_type"), "format": report.get("format"),
             "duration": report.get("duration")}
     drop = report.get("drop")
@@ -244,8 +259,11 @@ def run_dask(paths: list[str], scheduler: str) -> Iterator[list[dict]]:
 
 def run_batch(paths: list[str], out: str, *, jobs: int = 1, scheduler: str | None = None,
               resume: bool = False,
-              on_result: Callable[[list[dict]], None] | None = None) -> list[dict]:
-    """Process `paths` into `out`; returns the final, canonically ordered rows."""
+              on_result: Callable[[list[dict]], None] | None = None,
+              vehicle_by: str = "uid") -> list[dict]:
+    """Process `paths` into `out`; returns the final, canonically ordered rows. Each row's
+    `vehicle` column names its vehicle by `vehicle_by` (see vehicle_of)."""
+    vehicle_of({}, vehicle_by)  # a bad choice fails before any work
     output = Output(out)
     todo = paths
     if resume:
@@ -255,6 +273,8 @@ def run_batch(paths: list[str], out: str, *, jobs: int = 1, scheduler: str | Non
     try:
         results = run_dask(todo, scheduler) if scheduler else run_local(todo, jobs)
         for rows in results:
+            for r in rows:
+                r["vehicle"] = vehicle_of(r, vehicle_by)
             output.write(rows)
             if on_result is not None:
                 on_result(rows)

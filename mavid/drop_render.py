@@ -23,6 +23,12 @@ def _pct(x: float | None) -> str:
     return "-" if x is None else f"{100 * x:+.1f} %"
 
 
+def _share(x: float | None) -> str:
+    """The implied payload fraction 1 - J2/J1, sign kept: negative when T rose (the inertia
+    grew, which a release cannot explain)."""
+    return "-" if x is None else f"{100 * x:.1f} %"
+
+
 def drop_table(report: dict, truth: dict | None = None) -> Table:
     """One row per channel: pre and post T, zeta (with CIs), shifts, significance, reading."""
     title = (f"payload drop at {report['t']:.2f} s ({report['source']}: {report['detail']})")
@@ -47,7 +53,7 @@ def drop_table(report: dict, truth: dict | None = None) -> Table:
                     _pct(sh["T"]), _g(pre["zeta"], ".3f") + _ci(pre["zeta_ci"], ".2g"),
                     _g(post["zeta"], ".3f") + _ci(post["zeta_ci"], ".2g"), _pct(sh["zeta"]),
                     _pct(sh["k"]), "yes" if c["significant"] else "no",
-                    _g(ph["inertia_ratio"], ".3f"), _pct(ph["payload_fraction"])[1:]]
+                    _g(ph["inertia_ratio"], ".3f"), _share(ph["payload_fraction"])]
         if truth is not None:
             tc = truth.get(SITL_NAMES.get(c["name"], c["name"]))
             row.append("-" if tc is None else

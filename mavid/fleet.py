@@ -1,7 +1,9 @@
 """Fleet summary over `mavid batch` output: per-airframe distributions of T, zeta, k per channel,
 outlier vehicles by robust z-score, per-vehicle trends, plots.
 
-A vehicle is (sysid, vehicle_type) as its logs report; an airframe group is the vehicle type.
+A vehicle is the batch row's `vehicle` (the board's unique id where the log has one, else the
+sysid, else the folder: mavid.batch.vehicle_of; `vehicle_by` regroups); an airframe group is the
+vehicle type.
 Each vehicle's value for a channel is the median over its logs (pre-drop phase when the log has
 a drop, so a payload release does not blur the comparison). Outliers: |z| > 3.5 with
 z = 0.6745 (x - median) / MAD over the vehicles of the group (Iglewicz & Hoaglin), with the MAD
@@ -99,7 +101,17 @@ def load_rows(path: str) -> list[dict]:
     return rows
 
 
-def build(rows: list[dict]) -> FleetReport:
+def _vehicle(r: dict, by: str | None) -> str:
+    from mavid.batch import vehicle_of
+
+    if by is None and r.get("vehicle"):
+        return r["vehicle"]
+    return vehicle_of(r, by or "uid")
+
+
+def build(rows: list[dict], vehicle_by: str | None = None) -> FleetReport:
+    """vehicle_by: None = each row's own `vehicle` column (older output: by uid), or 'uid',
+    'sysid', 'folder' to regroup."""
     files = {r["file"] for r in rows}
     errors = sorted({(r["file"], r["error"]) for r in rows
                      if r.get("error") and not r.get("channel")})
@@ -109,7 +121,7 @@ def build(rows: list[dict]) -> FleetReport:
     for r in rows:
         if not r.get("channel") or r.get("phase") not in ("all", None):
             continue
-        tried[(f"type {r.get('vehicle_type')}", f"sysid {r.get('sysid')}", r["channel"])] += 1
+        tried[(f"type {r.get('vehicle_type')}", _vehicle(r, vehicle_by), r["channel"])] += 1
     for r in rows:
         if r.get("error") or not r.get("channel") or r.get("T") is None:
             continue
@@ -118,7 +130,7 @@ def build(rows: list[dict]) -> FleetReport:
         wanted = "pre" if r["file"] in has_drop else "all"
         if r.get("phase") != wanted:
             continue
-        vehicle = f"sysid {r.get('sysid')}"
+        vehicle = _vehicle(r, vehicle_by)
         airframe = f"type {r.get('vehicle_type')}"
         per[(airframe, vehicle, r["channel"])].append(r)
     stats = []

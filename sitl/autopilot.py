@@ -85,9 +85,14 @@ class Autopilot:
     """One simulated vehicle. `seed` fixes the pilot, its programme and the sensor noise."""
 
     def __init__(self, sc: Scenario, seed: int = 0, sysid: int = 1, compid: int = 1,
-                 start_time: float | None = None, pilot: str | None = None):
+                 start_time: float | None = None, pilot: str | None = None,
+                 uid: int | None = None):
         if not (1 <= sysid <= 255 and 0 <= compid <= 255):
             raise DataError(f"sysid must be 1..255 and compid 0..255 (got {sysid}, {compid})")
+        if uid is not None and not 0 < uid < 1 << 64:
+            raise DataError(f"board uid must be 1..2^64-1 (got {uid})")
+        # the board's unique id in AUTOPILOT_VERSION.uid: default "SITL" + sysid
+        self.uid = uid if uid is not None else (0x5349544C << 24) | sysid
         self.sc = sc
         self.seed = seed
         self.sysid = sysid
@@ -468,7 +473,7 @@ class Autopilot:
             0, 0)
 
     def m_autopilot_version(self):
-        uid = (0x5349544C << 24) | self.sysid  # "SITL" + sysid
+        uid = self.uid
         return mav.MAVLink_autopilot_version_message(
             CAPABILITIES, FW_VERSION, 0, 0, 0, b"mavidsim", b"\0" * 8, b"\0" * 8, 0x1209,
             0x5741, uid & 0xFFFFFFFFFFFFFFFF, [0] * 18)
@@ -733,7 +738,7 @@ class Autopilot:
         truth = {
             "format": "mavid-sitl-truth/1",
             "scenario": sc.name, "scenario_source": sc.source, "seed": self.seed,
-            "sysid": self.sysid, "compid": self.compid,
+            "sysid": self.sysid, "compid": self.compid, "uid": f"{self.uid:016x}",
             "start_time_unix": self.start_time, "duration": self.t, "dt": self.dt,
             "pilot": {"mode": self.pilot_mode, "rate_hz": 1.0 / (self.pilot_every * self.dt)},
             "drop": {"time": d.release_time, "scheduled_time": sc.drop_time,

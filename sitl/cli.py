@@ -51,6 +51,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--bind", default="127.0.0.1", help="TCP server address (default loopback)")
     p.add_argument("--sysid", type=int, default=1, help="MAVLink system id (default 1)")
     p.add_argument("--compid", type=int, default=1, help="MAVLink component id (default 1)")
+    p.add_argument("--uid", type=board_uid, metavar="HEX",
+                   help="board unique id sent in AUTOPILOT_VERSION.uid (hex; default "
+                        "'SITL' + sysid)")
     p.add_argument("--pilot", choices=("steps", "programme", "none"),
                    help="override the scenario's built-in pilot")
     p.add_argument("--drop-time", type=float, metavar="S",
@@ -97,14 +100,14 @@ def run(args: argparse.Namespace) -> int:
     if args.tlog and not args.realtime:
         t0 = time.perf_counter()
         flight = simulate(sc, args.seed, args.tlog, args.duration, keep_arrays=False,
-                          sysid=args.sysid, compid=args.compid, pilot=args.pilot)
+                          sysid=args.sysid, compid=args.compid, pilot=args.pilot, uid=args.uid)
         wall = time.perf_counter() - t0
         print(_summary(flight.truth))
         print(f"wrote {args.tlog} ({flight.records} messages) and {args.tlog}.truth.json "
               f"in {wall:.2f} s")
         return 0
     ap = Autopilot(sc, seed=args.seed, sysid=args.sysid, compid=args.compid, pilot=args.pilot,
-                   start_time=time.time())
+                   start_time=time.time(), uid=args.uid)
     links: list = []
     try:
         if not args.no_udp:
@@ -149,3 +152,8 @@ def main(argv: list[str] | None = None) -> int:
 
 if __name__ == "__main__":
     sys.exit(main())
+
+
+def board_uid(text: str) -> int:
+    """A hexadecimal board uid (argparse type)."""
+    return int(text, 16)

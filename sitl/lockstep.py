@@ -39,7 +39,7 @@ class Flight:
 def simulate(scenario: str | Path | Scenario | None = "payload-drop", seed: int = 0,
              path: str | Path | None = None, duration: float | None = None,
              keep_arrays: bool = True, sysid: int = 1, compid: int = 1,
-             pilot: str | None = None,
+             pilot: str | None = None, uid: int | None = None,
              **overrides) -> Flight:
     """Fly `scenario` in lockstep; write a .tlog (and FILE.tlog.truth.json) when `path` is given.
 
@@ -56,7 +56,7 @@ def simulate(scenario: str | Path | Scenario | None = "payload-drop", seed: int 
         if not duration > 0:
             raise DataError(f"duration must be > 0 s, got {duration}")
         sc = sc.with_(duration=float(duration))
-    ap = Autopilot(sc, seed=seed, sysid=sysid, compid=compid, pilot=pilot)
+    ap = Autopilot(sc, seed=seed, sysid=sysid, compid=compid, pilot=pilot, uid=uid)
     n_steps = int(round(sc.duration / sc.dt))
     writer = TlogWriter(path) if path is not None else None
     if keep_arrays:
@@ -65,8 +65,10 @@ def simulate(scenario: str | Path | Scenario | None = "payload-drop", seed: int 
     sims = [ap.dyn.sims[c] for c in CHANNELS]
     try:
         if writer is not None:
-            # A GCS that connects fetches the parameter list first: the log carries it.
+            # A GCS that connects fetches the parameter list and AUTOPILOT_VERSION (the board's
+            # unique id) first: the log carries them.
             writer.write_many(ap.time_usec(), ap.all_param_packets())
+            writer.write_many(ap.time_usec(), [ap.m_autopilot_version().pack(ap.mav)])
         out, log_only = ap.out, ap.log_only
         tick = ap.tick
         for n in range(n_steps):

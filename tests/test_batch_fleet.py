@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 
 from mavid.batch import Output, discover, run_batch
-from mavid.bench.fleet import FleetPlan, make_fleet
+from mavid.bench.fleet import FleetPlan, board_uid, make_fleet
 from mavid.errors import MavidError
 from mavid.fleet import build, load_rows
 
@@ -57,7 +57,8 @@ def test_local_pool_and_dask_agree_byte_for_byte(fleet):
           and r["phase"] == "all"]
     assert len(ok) == len(info) - len(corrupt)
     assert all(r["sha256"] and r["T"] > 0 for r in ok)
-    assert (d / "one.csv").read_text().splitlines()[0].startswith("file,sha256,sysid")
+    header = (d / "one.csv").read_text().splitlines()[0]
+    assert header.startswith("file,sha256,vehicle,vehicle_uid,sysid")
 
 
 def test_resume_skips_done_files(fleet, tmp_path):
@@ -80,7 +81,7 @@ def test_fleet_report_flags_heavy_vehicle(fleet):
         run_batch(discover([str(d / "logs")]), str(out), jobs=1)
     rep = build(load_rows(str(out)))
     flagged = {s.vehicle for s in rep.outliers() if s.channel in ("roll", "pitch")}
-    assert flagged == {f"sysid {PLAN.heavy[0]}"}
+    assert flagged == {f"uid {board_uid(PLAN.heavy[0]):016x}"}
     res = subprocess.run([sys.executable, "-m", "mavid", "fleet-report", str(out), "--json",
                           "--html", str(d / "fleet.html")], capture_output=True, text=True)
     assert res.returncode == 0, res.stderr
@@ -105,3 +106,27 @@ def test_parquet_output(fleet, tmp_path):
     rows = run_batch(discover([str(d / "logs" / "v03")]), str(out), jobs=1)
     table = pq.read_table(out)
     assert table.num_rows == len(rows) and "T" in table.column_names
+
+
+SAME = FleetPlan(n_logs=16, n_vehicles=8, heavy=(3, 6), duration=40.0, corrupt_every=0, seed=5,
+                 same_sysid=True)
+
+
+def test_fleet_of_sysid_1_vehicles_is_told_apart_by_board_uid(tmp_path_factory):
+    """Eight vehicles, all MAVLink system 1 in one folder, each log carrying its board uid:
+    exactly the two flown with a heavier payload are flagged; by sysid (or folder) the fleet
+    collapses into one vehicle and nothing can be flagged."""
+    d = tmp_path_factory.mktemp("same-sysid")
+    info = make_fleet(d / "logs", SAME)
+    assert {v["sysid"] for v in info.values()} == {1}
+    out = d / "rows.jsonl"
+    rows = run_batch(discover([str(d / "logs")]), str(out), jobs=2)
+    assert {r["vehicle"] for r in rows if r.get("channel")} == {
+        f"uid {board_uid(v):016x}" for v in range(1, 9)}
+    rep = build(load_rows(str(out)))
+    flagged = {s.vehicle for s in rep.outliers() if s.channel in ("roll", "pitch")}
+    assert flagged == {f"uid {board_uid(v):016x}" for v in SAME.heavy}
+    for by in ("sysid", "folder"):
+        rep = build(load_rows(str(out)), vehicle_by=by)
+        assert len({s.vehicle for s in rep.stats}) == 1
+        assert not rep.outliers()

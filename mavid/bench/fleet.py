@@ -23,7 +23,10 @@ HELP = "simulate a mixed fleet and time mavid batch: 1 vs N local workers vs Das
 @dataclass(frozen=True)
 class FleetPlan:
     """n_logs logs over n_vehicles vehicles (sysid 1..n); `heavy` vehicles carry a heavier
-    payload; every `corrupt_every`-th log is damaged (truncated, bit-flipped or garbage)."""
+    payload; every `corrupt_every`-th log is damaged (truncated, bit-flipped or garbage).
+    same_sysid: every vehicle is MAVLink system 1 (as real fleets are) and all logs share one
+    folder, so only the board uid (AUTOPILOT_VERSION.uid = BOARD_UID0 + vehicle number)
+    tells them apart."""
 
     n_logs: int = 200
     n_vehicles: int = 10
@@ -33,6 +36,15 @@ class FleetPlan:
     duration: float = 60.0
     corrupt_every: int = 25
     seed: int = 0
+    same_sysid: bool = False
+
+
+BOARD_UID0 = 0x00C0FFEE00000000
+
+
+def board_uid(vehicle: int) -> int:
+    """The simulated board unique id of vehicle number `vehicle` (1-based)."""
+    return BOARD_UID0 + vehicle
 
 
 def make_fleet(directory: str | Path, plan: FleetPlan = FleetPlan()) -> dict[str, dict]:
@@ -44,13 +56,16 @@ def make_fleet(directory: str | Path, plan: FleetPlan = FleetPlan()) -> dict[str
     rng = np.random.default_rng(plan.seed)
     info = {}
     for i in range(plan.n_logs):
-        sysid = 1 + i % plan.n_vehicles
-        mass = plan.heavy_payload if sysid in plan.heavy else plan.payload
-        path = d / f"v{sysid:02d}" / f"flight{i:04d}.tlog"
+        vehicle = 1 + i % plan.n_vehicles
+        sysid = 1 if plan.same_sysid else vehicle
+        mass = plan.heavy_payload if vehicle in plan.heavy else plan.payload
+        folder = d / "all" if plan.same_sysid else d / f"v{vehicle:02d}"
+        path = folder / f"flight{i:04d}.tlog"
         path.parent.mkdir(exist_ok=True)
         scenario = "payload-drop" if i % 7 == 3 else "no-drop"
         sitl.record(scenario, seed=plan.seed * 100_000 + i, path=path,
                     duration=plan.duration, sysid=sysid, payload_mass=mass,
+                    uid=board_uid(vehicle),
                     **({"drop_time": plan.duration / 2} if scenario == "payload-drop" else {}))
         corrupt = plan.corrupt_every and i % plan.corrupt_every == plan.corrupt_every - 1
         if corrupt:
@@ -65,7 +80,8 @@ def make_fleet(directory: str | Path, plan: FleetPlan = FleetPlan()) -> dict[str
                 for j in idx:
                     data[j] ^= 1 << int(rng.integers(8))
             path.write_bytes(bytes(data))
-        info[str(path)] = {"sysid": sysid, "payload": mass, "scenario": scenario,
+        info[str(path)] = {"vehicle": vehicle, "uid": f"{board_uid(vehicle):016x}",
+                           "sysid": sysid, "payload": mass, "scenario": scenario,
                            "corrupt": bool(corrupt)}
     return info
 
@@ -76,10 +92,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--duration", type=float, default=60.0, help="flight length [s]")
     p.add_argument("--no-dask", action="store_true", help="skip the Dask LocalCluster run")
     p.add_argument("--dir", help="keep the fleet here (default: a temporary directory)")
+    p.add_argument("--same-sysid", action="store_true",
+                   help="every vehicle is sysid 1 in one folder (told apart by board uid only)")
 
 
 def run(args: argparse.Namespace) -> int:
-    plan = FleetPlan(n_logs=args.logs, duration=args.duration)
+    plan = FleetPlan(n_logs=args.logs, duration=args.duration, same_sysid=args.same_sysid)
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(args.dir or tmp)
         t0 = time.perf_counter()
@@ -118,5 +136,6 @@ def run(args: argparse.Namespace) -> int:
     damaged = sum(v["corrupt"] for v in info.values())
     console().print(f"{rep.n_errors} logs failed (damaged on purpose: {damaged}); "
                     f"outlier vehicles: {', '.join(flagged) or 'none'} "
-                    f"(heavier payload: {', '.join(f'sysid {h}' for h in plan.heavy)})")
+                    "(heavier payload: "
+                    + ", ".join(f"uid {board_uid(h):016x}" for h in plan.heavy) + ")")
     return 0

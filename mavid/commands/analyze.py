@@ -102,9 +102,9 @@ def _ci(c: list | None, fmt: str) -> str:
 
 
 def _fit(x: float | None) -> str:
-    if x is None:
-        return "-"
-    return "< -999" if x < -999 else f"{x:.1f}"
+    from mavid.numfmt import fit_text
+
+    return "-" if x is None else fit_text(x)
 
 
 def rows(report) -> list[dict]:

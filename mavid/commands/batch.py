@@ -24,6 +24,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="output: FILE.jsonl (+ FILE.csv beside it) or FILE.parquet")
     p.add_argument("--resume", action="store_true",
                    help="skip logs already in the output (matched by sha256)")
+    p.add_argument("--vehicle-by", choices=("uid", "sysid", "folder"), default="uid",
+                   help="tell vehicles apart by the board's unique id (default; else the "
+                        "sysid, else the folder), by MAVLink sysid, or by the log's folder")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -47,7 +50,7 @@ def run(args: argparse.Namespace) -> int:
                 prog.update(task, rate=f"{t.completed / t.elapsed:.2f}")
 
         rows = run_batch(paths, args.out, jobs=args.jobs, scheduler=args.scheduler,
-                         resume=args.resume, on_result=tick)
+                         resume=args.resume, on_result=tick, vehicle_by=args.vehicle_by)
     files = len({r["file"] for r in rows})
     print(f"{files} logs, {len(rows)} rows, {n_err} failed this run -> {args.out}",
           file=sys.stderr)

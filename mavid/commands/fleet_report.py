@@ -20,10 +20,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--html", metavar="FILE", help="write an HTML report with plots")
     p.add_argument("--plot", metavar="FILE.png", help="write the strip plots as PNG")
     p.add_argument("--json", action="store_true", help="print the report as JSON")
+    p.add_argument("--vehicle-by", choices=("uid", "sysid", "folder"),
+                   help="regroup vehicles by board unique id (else sysid, else folder), by "
+                        "sysid or by folder (default: the batch's own `vehicle` column)")
 
 
 def run(args: argparse.Namespace) -> int:
-    rep = build(load_rows(args.out))
+    rep = build(load_rows(args.out), vehicle_by=args.vehicle_by)
     if args.json:
         json.dump(rep.to_dict(), sys.stdout)
         print()

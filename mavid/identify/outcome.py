@@ -9,6 +9,7 @@ import numpy as np
 from mavid.identify.covariance import interval
 from mavid.identify.result import MIN_FIT_PERCENT, NAN_CI, Identification, nrmse_fit
 from mavid.identify.srivc import Problem, simulate_window
+from mavid.numfmt import fit_text, num_text
 
 # Output-error parameter vector used by the OE fit and the re-simulation.
 OE_NAMES = ("T", "zeta", "k", "bias", "delay", "e0", "e1")
@@ -62,10 +63,10 @@ def quality_warnings(res: Identification) -> None:
         elif ci[1] - ci[0] <= 1e-9 * abs(val) and res.fit_percent < 99.9:
             res.warn(f"{name}: 95 % interval is degenerate (zero width on inexact data)")
         elif ci[1] - ci[0] > abs(val):
-            res.warn(f"{name}: 95 % interval [{ci[0]:.3g}, {ci[1]:.3g}] is wider than the "
-                     f"estimate {val:.3g}")
+            res.warn(f"{name}: 95 % interval [{num_text(ci[0])}, {num_text(ci[1])}] is wider "
+                     f"than the estimate {num_text(val)}")
     if not math.isfinite(res.fit_percent):
         res.warn("fit % undefined: the response is constant")
     elif res.fit_percent < MIN_FIT_PERCENT:
-        res.warn(f"fit {res.fit_percent:.1f} % is below {MIN_FIT_PERCENT:.0f} %: the second-order "
-                 "model explains the response poorly")
+        res.warn(f"fit {fit_text(res.fit_percent)} % is below {MIN_FIT_PERCENT:.0f} %: the "
+                 "second-order model explains the response poorly")

@@ -2,7 +2,8 @@
 FlightLog.
 
 Formats: 'tlog' (MAVLink telemetry log: 8-byte big-endian µs timestamp before each MAVLink
-frame), 'bin' (ArduPilot DataFlash, also legacy PX4 .px4log: starts with A3 95 80), 'ulg' (PX4
+frame), 'bin' (ArduPilot DataFlash, also legacy PX4 .px4log: starts with A3 95 80; also text
+DataFlash .log files, "FMT, ..." lines, which detect_format calls 'dflog'), 'ulg' (PX4
 ULog: magic 'ULog' 01 12 35) and 'text' (the paper's three-column t, y, u trials). The extension
 is only used to word the error when the content matches nothing.
 
@@ -46,6 +47,10 @@ def detect_format(path: str | Path) -> str:
         return "ulg"
     if head.startswith(_DF_MAGIC):
         return "bin"
+    from mavid.logs.dataflash_text import is_text_dataflash
+
+    if is_text_dataflash(head):
+        return "dflog"  # text DataFlash: read into a 'bin' FlightLog
     from mavid.logs.tlog import is_tlog
 
     if is_tlog(head):
@@ -79,13 +84,17 @@ def load(path: str | Path, *, sysid: int | None = None, dialect: str = "ardupilo
         from mavid.logs.dataflash import read_dataflash
 
         log = read_dataflash(path, progress=progress)
+    elif fmt == "dflog":
+        from mavid.logs.dataflash_text import read_dataflash_text
+
+        log = read_dataflash_text(path)
     elif fmt == "tlog":
         log = _load_tlog(path, sysid=sysid, dialect=dialect, progress=progress)
     else:
         log = _load_text(path)
     if sysid is not None and fmt != "tlog":
         if log.sysid is not None and log.sysid != sysid:
-            log.warnings.append(f"--sysid {sysid} ignored: a {fmt} log holds one vehicle "
+            log.warnings.append(f"--sysid {sysid} ignored: a {log.format} log holds one vehicle "
                                 f"(system id {log.sysid})")
     return log
 

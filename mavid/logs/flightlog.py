@@ -88,3 +88,8 @@ class FlightLog:
     warnings: list[str] = field(default_factory=list)
     sysid: int | None = None
     vehicle_type: int | None = None
+    info: dict[str, object] = field(default_factory=dict)  # ULog info fields (sys_uuid, ...)
+    # first time of logged data [s, log clock] when the format knows it (ULog start_timestamp):
+    # samples stamped earlier (the last value published before logging began) are kept as
+    # initial state but do not move the log's time span or origin
+    data_start: float | None = None

@@ -24,8 +24,10 @@ MAGIC = b"ULog\x01\x12\x35"
 # PX4 vehicle_status.nav_state values (commander's NAVIGATION_STATE_*).
 NAV_STATES = {
     0: "MANUAL", 1: "ALTCTL", 2: "POSCTL", 3: "AUTO_MISSION", 4: "AUTO_LOITER", 5: "AUTO_RTL",
-    10: "ACRO", 12: "DESCEND", 13: "TERMINATION", 14: "OFFBOARD", 15: "STAB", 17: "AUTO_TAKEOFF",
-    18: "AUTO_LAND", 19: "AUTO_FOLLOW_TARGET", 20: "AUTO_PRECLAND", 21: "ORBIT",
+    6: "AUTO_RCRECOVER", 7: "AUTO_RTGS", 8: "AUTO_LANDENGFAIL", 9: "AUTO_LANDGPSFAIL",
+    10: "ACRO", 12: "DESCEND", 13: "TERMINATION", 14: "OFFBOARD", 15: "STAB", 16: "RATTITUDE",
+    17: "AUTO_TAKEOFF", 18: "AUTO_LAND", 19: "AUTO_FOLLOW_TARGET", 20: "AUTO_PRECLAND",
+    21: "ORBIT", 22: "AUTO_VTOL_TAKEOFF",
 }
 
 
@@ -93,7 +95,8 @@ def read_ulog(path: str | Path, *, progress: bool = False) -> FlightLog:
     params = {k: float(v) for k, v in ulog.initial_parameters.items()}
     for _, k, v in ulog.changed_parameters:
         params[k] = float(v)
-    log = FlightLog(path=path, format="ulg", messages=tables, params=params, stats=stats)
+    log = FlightLog(path=path, format="ulg", messages=tables, params=params, stats=stats,
+                    info=dict(ulog.msg_info_dict), data_start=ulog.start_timestamp * 1e-6)
     log.events = _events(ulog, tables)
     status_t = tables.get("vehicle_status")
     if status_t is not None and "system_type" in status_t.fields:  # MAV_TYPE
