@@ -9,7 +9,9 @@ import pytest
 
 os.environ.setdefault("MPLBACKEND", "Agg")
 
-REFDATA = Path(__file__).resolve().parents[2] / "shared" / "refdata" / "logs"
+# ../shared/refdata/logs beside the checkout; MAVID_REFDATA points elsewhere (a worktree)
+REFDATA = Path(os.environ.get("MAVID_REFDATA")
+               or Path(__file__).resolve().parents[2] / "shared" / "refdata" / "logs")
 
 
 @pytest.fixture(scope="session")

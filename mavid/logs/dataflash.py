@@ -157,8 +157,14 @@ def read_dataflash(path: str | Path, *, progress: bool = False,
     tables = {k: v for k, v in tables.items() if len(v)}
     if not tables:
         raise LogFormatError(f"{path}: DataFlash header found but no complete data records")
+    return build_log(path, tables, stats, reader.mav_type)
+
+
+def build_log(path: str, tables: dict[str, MessageTable], stats: ParseStats,
+              mav_type: int | None) -> FlightLog:
+    """The FlightLog of decoded DataFlash tables: parameters, events, clock checks."""
     log = FlightLog(path=path, format="bin", messages=tables, stats=stats)
-    log.vehicle_type = int(reader.mav_type) if reader.mav_type is not None else None
+    log.vehicle_type = int(mav_type) if mav_type is not None else None
     log.params = _params(tables)
     log.events = _events(tables, log.vehicle_type)
     _check_time(log)

@@ -26,7 +26,7 @@ def read_dataflash_text(path: str | Path) -> FlightLog:
     """Parse a text DataFlash log; LogFormatError when it is not one or has no records."""
     from pymavlink import DFReader
 
-    from mavid.logs.dataflash import _check_time, _events, _params, _tables_reference
+    from mavid.logs.dataflash import _tables_reference, build_log
 
     path = str(path)
     sink = io.StringIO()
@@ -41,9 +41,4 @@ def read_dataflash_text(path: str | Path) -> FlightLog:
     if not tables:
         raise LogFormatError(f"{path}: text DataFlash FMT lines but no data records")
     stats.notes.append("text DataFlash (read with pymavlink DFReader_text)")
-    log = FlightLog(path=path, format="bin", messages=tables, stats=stats)
-    log.vehicle_type = int(reader.mav_type) if reader.mav_type is not None else None
-    log.params = _params(tables)
-    log.events = _events(tables, log.vehicle_type)
-    _check_time(log)
-    return log
+    return build_log(path, tables, stats, reader.mav_type)

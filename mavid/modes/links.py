@@ -143,17 +143,24 @@ def _copter_angle(p: _P) -> float | None:
     return a[1] / 100.0
 
 
-def _ap_yaw_rate(p: _P) -> float | None:
-    r = p.get("PILOT_Y_RATE")
+def _rate_or_p(p: _P, rate: str, gain: str, expo: tuple[str, ...]) -> float | None:
+    """A full-stick rate [deg/s]: the newer `rate` parameter, else the older `gain` x 45
+    (stick +-4500 centidegrees times the gain, in centidegrees/s)."""
+    r = p.get(rate)
     if r and r[1] > 0:
-        p.note(f"PILOT_Y_RATE = {r[1]:g} deg/s")
-        _expo(p, "PILOT_Y_EXPO")
+        p.note(f"{rate} = {r[1]:g} deg/s")
+        _expo(p, *expo)
         return r[1]
-    y = p.get("ACRO_YAW_P")
-    if y is None:
+    g = p.get(gain)
+    if g is None:
         return None
-    p.note(f"ACRO_YAW_P = {y[1]:g} x 45 deg/s")
-    return y[1] * 45.0
+    p.note(f"{gain} = {g[1]:g} x 45 deg/s")
+    _expo(p, *expo)
+    return g[1] * 45.0
+
+
+def _ap_yaw_rate(p: _P) -> float | None:
+    return _rate_or_p(p, "PILOT_Y_RATE", "ACRO_YAW_P", ("PILOT_Y_EXPO",))
 
 
 def _ap_climb(p: _P, prefix: str = "") -> float | None:
@@ -190,31 +197,12 @@ def _copter_loiter_speed(p: _P) -> float | None:
 
 def _ap_acro(p: _P, axis: str) -> float | None:
     if axis == "yaw":
-        r = p.get("ACRO_Y_RATE")
-        if r and r[1] > 0:
-            p.note(f"ACRO_Y_RATE = {r[1]:g} deg/s")
-            _expo(p, "ACRO_Y_EXPO")
-            return r[1]
-        y = p.get("ACRO_YAW_P")
-        if y is None:
-            return None
-        p.note(f"ACRO_YAW_P = {y[1]:g} x 45 deg/s")
-        _expo(p, "ACRO_Y_EXPO")
-        return y[1] * 45.0
-    r = p.get("ACRO_RP_RATE")
-    if r and r[1] > 0:
-        p.note(f"ACRO_RP_RATE = {r[1]:g} deg/s")
-        _expo(p, "ACRO_RP_EXPO")
-        return r[1]
-    g = p.get("ACRO_RP_P")
-    if g is None:
-        return None
-    p.note(f"ACRO_RP_P = {g[1]:g} x 45 deg/s")
-    _expo(p, "ACRO_RP_EXPO", "ACRO_EXPO")
+        return _rate_or_p(p, "ACRO_Y_RATE", "ACRO_YAW_P", ("ACRO_Y_EXPO",))
+    k = _rate_or_p(p, "ACRO_RP_RATE", "ACRO_RP_P", ("ACRO_RP_EXPO", "ACRO_EXPO"))
     t = p.get("ACRO_TRAINER")
-    if t and t[1]:
+    if k is not None and t and t[1]:
         p.note(f"ACRO_TRAINER = {t[1]:g} (self-levelling adds to the stick's rate)")
-    return g[1] * 45.0
+    return k
 
 
 def _deg(p: _P, name: str, scale: float = 1.0, unit: str = "deg") -> float | None:

@@ -1,0 +1,225 @@
+"""Flight modes, stick semantics, flight phases and vehicle identity from real logs and from
+tlogs framed with pymavlink: one test per mode source (tlog, DataFlash, ULog), the PX4
+HEARTBEAT encoding, the k plausibility rule, text DataFlash, the ULog time origin."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from pymavlink.dialects.v20 import ardupilotmega as mav
+
+from mavid.logs import load
+from mavid.logs.identity import board_uid, vehicle_id
+from mavid.modes import link_for, mode_timeline, plausibility
+from mavid.modes.live import ModeTracker
+from mavid.modes.names import px4_heartbeat_mode
+from mavid.modes.phases import flight_phases
+from sitl.tlog import TlogWriter
+
+T0 = 1_700_000_000.0
+
+
+def _tlog(path, frames):
+    """frames: (t [s], sysid, compid, message) -> a .tlog of real MAVLink 2 packets."""
+    w = TlogWriter(path)
+    links: dict = {}
+    for t, sysid, compid, msg in frames:
+        link = links.setdefault((sysid, compid), mav.MAVLink(None, sysid, compid))
+        w.write(int((T0 + t) * 1e6), msg.pack(link))
+    w.close()
+
+
+def _hb(custom_mode, autopilot=mav.MAV_AUTOPILOT_ARDUPILOTMEGA, typ=mav.MAV_TYPE_QUADROTOR,
+        armed=True):
+    base = mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | (mav.MAV_MODE_FLAG_SAFETY_ARMED if armed
+                                                    else 0)
+    return mav.MAVLink_heartbeat_message(typ, autopilot, base, custom_mode, 4, 3)
+
+
+def _param(name, value):
+    return mav.MAVLink_param_value_message(name.encode(), value, mav.MAV_PARAM_TYPE_REAL32, 3, 0)
+
+
+def _copter_tlog(path):
+    frames = [(0.0, 1, 1, _param("ANGLE_MAX", 4500)), (0.0, 1, 1, _param("ACRO_RP_P", 4.5)),
+              (0.0, 1, 1, _param("ACRO_YAW_P", 2.0)), (0.0, 1, 1, _param("PILOT_SPEED_UP", 250)),
+              (0.0, 1, 1, _param("PILOT_SPEED_DN", 150))]
+    for i in range(40):  # STABILIZE 0-10 s, ALT_HOLD 10-20 s, ACRO 20-40 s
+        t = float(i)
+        cm = 0 if t < 10 else 2 if t < 20 else 1
+        frames.append((t, 1, 1, _hb(cm)))
+        # a camera of the same system and a companion claiming another mode: not the autopilot
+        frames.append((t + 0.1, 1, 100, _hb(0, autopilot=mav.MAV_AUTOPILOT_INVALID,
+                                            typ=mav.MAV_TYPE_CAMERA)))
+        frames.append((t + 0.2, 1, 191, _hb(6)))
+        frames.append((t + 0.3, 1, 1, mav.MAVLink_attitude_message(int(t * 1000), 0, 0, 0, 0,
+                                                                   0, 0)))
+    _tlog(path, frames)
+
+
+def test_tlog_modes_come_from_the_autopilot_component(tmp_path):
+    p = tmp_path / "copter.tlog"
+    _copter_tlog(p)
+    log = load(p)
+    tl = mode_timeline(log)
+    assert tl.family == "copter"
+    assert [(s.name, round(s.t0 - T0), round(s.t1 - T0)) for s in tl.spans] == [
+        ("STABILIZE", 0, 10), ("ALT_HOLD", 10, 20), ("ACRO", 20, 39)]
+    assert "component 1" in tl.source
+    params = log.params
+    assert link_for(tl.family, "STABILIZE", "roll", params).expected_k == pytest.approx(45.0)
+    assert not link_for(tl.family, "STABILIZE", "climb_rate", params).is_link
+    assert link_for(tl.family, "ALT_HOLD", "climb_rate", params).expected_k == pytest.approx(2.0)
+    acro = link_for(tl.family, "ACRO", "roll_rate", params)
+    assert acro.kind == "rate" and acro.expected_k == pytest.approx(4.5 * 45)
+    assert "ACRO_RP_P" in acro.basis
+    assert link_for(tl.family, "ACRO", "yaw_rate", params).expected_k == pytest.approx(90.0)
+    assert not link_for(tl.family, "ACRO", "roll", params).is_link
+    assert not link_for(tl.family, "RTL", "yaw_rate", params).is_link
+    assert not link_for(tl.family, "ALT_HOLD", "altitude", params).is_link
+
+
+def test_px4_heartbeat_custom_mode_and_tlog(tmp_path):
+    assert px4_heartbeat_mode(2 << 16) == "ALTCTL"
+    assert px4_heartbeat_mode((4 << 16) | (4 << 24)) == "AUTO_MISSION"
+    assert px4_heartbeat_mode(5 << 16) == "ACRO"
+    p = tmp_path / "px4.tlog"
+    frames = [(0.0, 1, 1, _param("MPC_Z_VEL_MAX_UP", 3.0)),
+              (0.0, 1, 1, _param("MPC_Z_VEL_MAX_DN", 1.0))]
+    frames += [(float(i), 1, 1, _hb((3 if i >= 5 else 2) << 16, mav.MAV_AUTOPILOT_PX4))
+               for i in range(10)]
+    _tlog(p, frames)
+    log = load(p)
+    tl = mode_timeline(log)
+    assert tl.family == "px4" and [s.name for s in tl.spans] == ["ALTCTL", "POSCTL"]
+    assert link_for("px4", "ALTCTL", "climb_rate", log.params).expected_k == pytest.approx(2.0)
+
+
+def test_dataflash_modes_and_acro_rates_log171(refdata):
+    log = load(refdata / "dronekit-la-testdata__log171.bin")
+    tl = mode_timeline(log)
+    assert tl.family == "copter" and tl.source == "DataFlash MODE.ModeNum"
+    names = [s.name for s in tl.spans]
+    assert names == ["LOITER", "ACRO"]  # the repeated LOITER record is merged
+    assert tl.spans[1].t0 == pytest.approx(217.209)
+    p = log.params
+    assert link_for("copter", "ACRO", "roll_rate", p).expected_k == pytest.approx(8 * 45)
+    assert link_for("copter", "ACRO", "yaw_rate", p).expected_k == pytest.approx(1.8 * 45)
+    assert link_for("copter", "LOITER", "vx", p).expected_k == pytest.approx(15.0)
+    assert link_for("copter", "LOITER", "climb_rate", p).expected_k == pytest.approx(4.0)
+    assert not link_for("copter", "LOITER", "roll", p).is_link  # never STABILIZE in log171
+    # phases: airborne from EV NOT_LANDED (82.8 s) + the takeoff transient
+    grid = np.arange(0.0, 250.0, 0.1)
+    ph = flight_phases(log, grid)
+    assert ph.known and "EV" in ph.source
+    assert ph.intervals[0][0] == pytest.approx(82.844 + 2.0, abs=0.11)
+
+
+def test_ulog_modes_phases_and_time_origin(refdata):
+    log = load(refdata / "pyulog__sample_log_small.ulg")
+    tl = mode_timeline(log)
+    assert tl.family == "px4" and [s.name for s in tl.spans] == ["MANUAL"]
+    roll = link_for("px4", "MANUAL", "roll", log.params)
+    assert roll.kind == "angle" and roll.expected_k == pytest.approx(log.params["MPC_MAN_TILT_MAX"])
+    why = link_for("px4", "MANUAL", "climb_rate", log.params)
+    assert not why.is_link and "thrust" in why.reason
+    # samples stamped before logging began stay as initial state but do not start the log
+    assert log.data_start == pytest.approx(20.309082)
+    assert log.messages["safety"].t_log[0] < log.data_start
+    grid = np.arange(20.3, 26.8, 0.01)
+    ph = flight_phases(log, grid)
+    assert "vehicle_land_detected" in ph.source
+    assert ph.airborne_time() < 6.0
+
+
+def test_phases_fallback_excludes_ground_and_gestures():
+    from mavid.logs.flightlog import FlightLog
+
+    log = FlightLog("x", "tlog", {})
+    t = np.arange(0.0, 60.0, 0.1)
+    thr = np.where((t > 10) & (t < 50), 0.0, -1.0)  # throttle down on the ground (gestures)
+    alt = np.where((t > 12) & (t < 48), 10.0, 0.0)
+    ph = flight_phases(log, t, throttle=(t, thr), altitude=(t, alt), armed=(t, t > 5))
+    assert ph.known and len(ph.intervals) == 1
+    a, b = ph.intervals[0]
+    assert a == pytest.approx(10.1 + 2.0) and b == pytest.approx(49.9 - 2.0)
+    assert not ph.mask(np.array([8.0]))[0] and ph.mask(np.array([30.0]))[0]
+    none = flight_phases(log, t)
+    assert not none.known and none.mask(t).all()
+
+
+def test_plausibility_sign_and_factor_two():
+    lk = link_for("copter", "ACRO", "yaw_rate", {"ACRO_YAW_P": 1.8})
+    assert plausibility(60.0, lk.expected_k, lk) is None
+    assert "opposite sign" in plausibility(-2010.0, lk.expected_k, lk)
+    assert "factor of 2" in plausibility(200.0, lk.expected_k, lk)
+    assert "factor of 2" in plausibility(30.0, lk.expected_k, lk)
+    assert plausibility(1e9, None) is None
+
+
+def _to_text(src, dst, n_lines):
+    """A text DataFlash log ('NAME, v1, v2, ...' lines) of the first records of a .bin."""
+    from pymavlink import DFReader
+
+    r = DFReader.DFReader_binary(str(src), zero_time_base=False)
+    out = []
+    while len(out) < n_lines:
+        m = r.recv_msg()
+        if m is None:
+            break
+        f = m.fmt
+        if m.get_type() == "FMT":
+            out.append(f"FMT, {m.Type}, {m.Length}, {m.Name}, {m.Format}, {m.Columns}")
+        else:
+            out.append(", ".join([f.name] + [str(getattr(m, c)) for c in f.columns]))
+    dst.write_text("\n".join(out) + "\n")
+
+
+def test_text_dataflash_reads_like_the_binary(refdata, tmp_path):
+    src = refdata / "dronekit-la-testdata__log171.bin"
+    dst = tmp_path / "log171.log"
+    _to_text(src, dst, 30000)
+    text, binary = load(dst), load(src)
+    assert text.format == "bin" and "text DataFlash" in " ".join(text.stats.notes)
+    assert text.params == binary.params
+    n = len(text.messages["ATT"])
+    assert n > 100
+    for f in ("Roll", "Pitch", "Yaw"):
+        np.testing.assert_allclose(text.messages["ATT"][f], binary.messages["ATT"][f][:n],
+                                   atol=0.006)
+    np.testing.assert_allclose(text.messages["ATT"].t_log, binary.messages["ATT"].t_log[:n])
+    assert [s.name for s in mode_timeline(text).spans][0] == "LOITER"
+    assert board_uid(text) == board_uid(binary)
+
+
+def test_board_uid_per_format(refdata, tmp_path):
+    import sitl
+
+    p = tmp_path / "uid.tlog"
+    sitl.record("no-drop", seed=1, path=p, duration=3.0, uid=0xABCDEF)
+    log = load(p)
+    assert board_uid(log) == ("0000000000abcdef", "AUTOPILOT_VERSION.uid")
+    assert vehicle_id(log) == ("uid 0000000000abcdef", "AUTOPILOT_VERSION.uid")
+    assert vehicle_id(log, "sysid")[0] == "sysid 1"
+    assert vehicle_id(log, "folder", folder="a/b")[0] == "folder a/b"
+    assert mode_timeline(log).family == "mavid-sim"
+    df = load(refdata / "dronekit-la-testdata__log171.bin")
+    assert board_uid(df) == ("004a002f3334511932383433", "MSG board id (PX4v2)")
+    ul = load(refdata / "pyulog__sample_log_small.ulg")
+    assert board_uid(ul)[1] == "ULog info sys_uuid"
+    assert board_uid(load(refdata / "uavlogviewer__vtol.tlog")) is None  # uid 0: none
+
+
+def test_live_tracker_follows_the_autopilot(tmp_path):
+    tr = ModeTracker(sysid=1)
+    link = mav.MAVLink(None, 1, 1)
+    cam = mav.MAVLink(None, 1, 100)
+    for m, src in ((_param("ACRO_RP_P", 4.5), link), (_hb(1), link),
+                   (_hb(0, autopilot=mav.MAV_AUTOPILOT_INVALID), cam)):
+        tr.update(mav.MAVLink(None).decode(bytearray(m.pack(src))))
+    assert tr.mode == "ACRO" and tr.family == "copter"
+    assert tr.link("roll_rate").expected_k == pytest.approx(202.5)
+    assert tr.usable("roll_rate") and not tr.usable("roll")
+    tr.update(mav.MAVLink(None).decode(bytearray(
+        mav.MAVLink_extended_sys_state_message(0, mav.MAV_LANDED_STATE_ON_GROUND).pack(link))))
+    assert not tr.airborne and not tr.usable("roll_rate")
