@@ -12,10 +12,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from mavid.logs.vehicle import MAV_AUTOPILOT_INVALID, MAV_TYPE_GCS
 from mavid.modes.links import Link, link_for
 from mavid.modes.names import SIM_VENDOR_PRODUCT, family_of, mode_name, px4_heartbeat_mode
 from mavid.modes.phases import MAV_LANDED_STATE_IN_AIR
-from mavid.modes.timeline import MAV_AUTOPILOT_INVALID, MAV_TYPE_GCS
 
 MAV_MODE_FLAG_SAFETY_ARMED = 128
 

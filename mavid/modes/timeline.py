@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from mavid.logs.flightlog import FlightLog, MessageTable
+from mavid.logs.vehicle import MAV_AUTOPILOT_INVALID, MAV_TYPE_GCS
 from mavid.modes.names import (
     PX4_MAIN_STATES,
     SIM_VENDOR_PRODUCT,
@@ -25,8 +26,6 @@ from mavid.modes.names import (
     px4_heartbeat_mode,
 )
 
-MAV_AUTOPILOT_INVALID = 8
-MAV_TYPE_GCS = 6
 MAV_COMP_ID_AUTOPILOT1 = 1
 
 
