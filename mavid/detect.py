@@ -395,12 +395,12 @@ class OnlineChangeDetector:
         n_min = 3.0 * self.cfg.recent_time / max(self._dt, 1e-6) * 0.25
         if cur.n_eff < n_min or ref.n_eff < 2.0 * cur.n_eff:
             return 0.0
-        th_ref = _solve(ref)
-        th_cur = _solve(cur)
+        th_ref = ref.solve()
+        th_cur = cur.solve()
         if th_ref is None or th_cur is None:
             return 0.0
-        own = _rss_of(cur, th_cur)
-        other = _rss_of(cur, th_ref)
+        own = cur.rss(th_cur)
+        other = cur.rss(th_ref)
         corr = max(1.0, 2.0 / (self.cfg.bandwidth * self._dt))
         if not own > 0:
             return 0.0
@@ -435,20 +435,7 @@ class OnlineChangeDetector:
         alarm = Alarm(t_change, t, s, self.ref.estimate(), self.cur.estimate())
         self.alarms.append(alarm)
         # Re-arm: the recent sums become the new reference.
-        self.ref.R, self.ref.r = list(self.cur.R), list(self.cur.r)
-        self.ref.syy, self.ref.n_eff = self.cur.syy, self.cur.n_eff
+        self.ref.adopt_sums(self.cur)
         self._t_low, self._t_high = t, math.nan
         return alarm
 
-
-def _solve(est: OnlineEstimator) -> list[float] | None:
-    from mavid.identify.linsolve import solve_small
-
-    return solve_small(est._matrix(), est.r, rcond=1e-9)
-
-
-def _rss_of(est: OnlineEstimator, th: list[float]) -> float:
-    """sum w (F y - phi theta)^2 from the estimator's sums, for any theta."""
-    m = est._matrix()
-    quad = sum(th[i] * m[i][j] * th[j] for i in range(4) for j in range(4))
-    return max(est.syy - 2.0 * sum(th[i] * est.r[i] for i in range(4)) + quad, 0.0)

@@ -155,8 +155,6 @@ def noise_moments(lam: float, h: float) -> tuple[list[list[float]], list[float],
 class OnlineEstimator:
     """One channel's streaming estimator; call update(t [s], u, y) per sample."""
 
-    NSUM = 4
-
     def __init__(self, config: OnlineConfig | None = None, **kwargs: float):
         self.cfg = config if config is not None else OnlineConfig(**kwargs)
         self.reset()
@@ -245,6 +243,23 @@ class OnlineEstimator:
                 m[i][j] = m[j][i] = R[idx]
                 idx += 1
         return m
+
+    def solve(self, rcond: float = 1e-9) -> list[float] | None:
+        """Least-squares parameters [lam^2 T^2, lam 2 T zeta, k, bias] of the forgotten sums
+        as they stand (no noise compensation), None when singular."""
+        return solve_small(self._matrix(), self.r, rcond=rcond)
+
+    def rss(self, theta: list[float]) -> float:
+        """sum w (F y - phi theta)^2 from the sums, for any parameter vector theta."""
+        m = self._matrix()
+        quad = sum(theta[i] * m[i][j] * theta[j] for i in range(4) for j in range(4))
+        return max(self.syy - 2.0 * sum(theta[i] * self.r[i] for i in range(4)) + quad, 0.0)
+
+    def adopt_sums(self, other: OnlineEstimator) -> None:
+        """Take over another estimator's sums (not its filter state): a detector re-arming
+        its reference memory from the recent one."""
+        self.R, self.r = list(other.R), list(other.r)
+        self.syy, self.n_eff = other.syy, other.n_eff
 
     def estimate(self) -> OnlineEstimate:
         """Solve the sums now: T, zeta, k, bias with 95 % intervals, or why not."""
