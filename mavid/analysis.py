@@ -52,12 +52,27 @@ class ChannelResult:
     n_identified: int = 0
     n_agree: int = 0
     warnings: list[str] = field(default_factory=list)
+    segment: object = None  # mavid.modes.gate.SegmentInfo of the reported segment
+
+    def _modes(self) -> dict:
+        """mode / expected_k of the reported fit (null when unknown), excluded segments."""
+        info = self.segment
+        d = {"mode": getattr(info, "mode", None),
+             "expected_k": getattr(info, "expected_k", None),
+             "expected_k_basis": (info.link.basis or None) if info is not None else None}
+        ch = self.channel
+        if ch is not None and getattr(ch, "excluded", None):
+            d["excluded_segments"] = list(ch.excluded)
+        if ch is not None and getattr(ch, "not_links", None):
+            d["not_a_link_in"] = dict(ch.not_links)
+        return d
 
     def to_dict(self) -> dict:
         if self.result is None:
             d: dict = {"name": self.name, "error": self.error or "not identifiable"}
             if self.channel is not None:
                 d["source"] = self.channel.source
+            d.update(self._modes())
             if self.warnings:
                 d["warnings"] = list(self.warnings)
             return d
@@ -71,6 +86,7 @@ class ChannelResult:
         d["dt"] = ch.dt if ch is not None else None
         d["segments"] = {"found": self.n_segments, "identified": self.n_identified,
                          "agree": self.n_agree}
+        d.update(self._modes())
         return d
 
 
@@ -105,6 +121,26 @@ class AnalysisReport:
         }
         d.update(self.sections)
         return json_safe(d)
+
+
+def flight_section(log: FlightLog, chans: dict) -> dict | None:
+    """The mode timeline and flight phases the channels were gated with (JSON form, times
+    since the log start); None for a text trial."""
+    if log.format == "text":
+        return None
+    ctx = next((c.context for c in chans.values() if getattr(c, "context", None) is not None),
+               None)
+    if ctx is None:
+        from mavid.modes import mode_timeline
+
+        return {"modes": mode_timeline(log).to_dict(_origin(log)),
+                "phases": {"source": "no channel data", "known": False, "airborne": []}}
+    return ctx.to_dict()
+
+
+def _origin(log: FlightLog) -> float:
+    lo, _ = log_span(log)
+    return lo
 
 
 def _identity(log: FlightLog) -> dict:
@@ -160,6 +196,7 @@ def analyze_log(path: str | Path, *, channels: list[str] | None = None, t0: floa
     t_id = time.perf_counter() - tic - t_load - t_chan
     report = AnalysisReport(str(path), log.format, log_duration(log), log, results, method,
                             {"load": t_load, "channels": t_chan, "identify": t_id})
+    add_section(report, "flight", flight_section(log, chans))
     if drop:
         attach_drop(report, chans, method)
     return report
@@ -214,6 +251,7 @@ def identify_channel(name: str, ch: Channel | ChannelError, *, t0: float | None 
         try:
             with np.errstate(all="ignore"):
                 res = identify(t, u, y, method=method)
+            _check_gain(res, getattr(ch, "segment_info", {}).get(seg))
             out.segment_results.append((seg, res))
         except MavidError as exc:
             out.segment_results.append((seg, str(exc)))
@@ -233,8 +271,22 @@ def identify_channel(name: str, ch: Channel | ChannelError, *, t0: float | None 
     trusted = [r for r in ok if r.trustworthy]
     best = max(trusted or ok, key=lambda r: r.fit_percent)
     out.result = best
+    info = {id(r): s for s, r in out.segment_results}
+    out.segment = getattr(ch, "segment_info", {}).get(info.get(id(best)))
     out.n_agree = sum(1 for r in ok if _agrees(r, best))
     return out
+
+
+def _check_gain(res: Identification, info) -> None:
+    """A fit whose k contradicts what the log's parameters predict for the segment's flight
+    mode (sign, or beyond a factor of 2) is not trustworthy; the warning says why."""
+    from mavid.modes import plausibility
+
+    if info is None:
+        return
+    why = plausibility(res.k, info.expected_k, info.link)
+    if why:
+        res.warn(why)
 
 
 def _agrees(r: Identification, best: Identification) -> bool:
@@ -248,7 +300,29 @@ def _fmt_window(t0: float | None, t1: float | None) -> str:
     return f"{a}..{b}"
 
 
+def _gate_reason(ch: Channel) -> str | None:
+    """Why the mode/phase gate left no segment (None when the gate is not the reason)."""
+    links = getattr(ch, "link_modes", None)
+    if links is None:
+        return None
+    not_links = getattr(ch, "not_links", {})
+    if not links and not_links:
+        parts = "; ".join(f"{m}: {r}" for m, r in sorted(not_links.items()))
+        return f"not a second-order link of its stick in any mode of the log ({parts})"
+    excluded = getattr(ch, "excluded", [])
+    if excluded:
+        more = f" (and {len(excluded) - 1} more)" if len(excluded) > 1 else ""
+        return f"every segment excluded for cross-coupling: {excluded[0]}{more}"
+    if not ch.valid.any():
+        return (f"no airborne, armed time in {', '.join(links)}, the modes where it is a "
+                "second-order link of its stick")
+    return None
+
+
 def _no_excitation_reason(ch: Channel) -> str:
+    gated = _gate_reason(ch)
+    if gated:
+        return gated
     stick = ch.source.split(";")[0].removeprefix("u: ")
     if ch.armed_fraction == 0.0:
         n = max(round(DEFAULT_WINDOW / ch.dt), 2)

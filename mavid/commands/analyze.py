@@ -143,6 +143,22 @@ TERMINAL_COLUMNS = ("channel", "T [s]", "ζ", "k", "delay [s]", "fit %", "95 % C
                     "samples", "window [s]", "segments", "status")
 
 
+def flight_lines(d: dict) -> list[str]:
+    """The mode timeline and the airborne time of a report dictionary, one line each."""
+    f = d.get("flight")
+    if not f:
+        return []
+    m, ph = f["modes"], f["phases"]
+    spans = ", ".join(f"{s['mode']} {s['t_start']:.1f}-{s['t_end']:.1f} s" for s in m["spans"])
+    out = [f"modes: {spans or 'unknown'} ({m['source']})"]
+    if ph["known"]:
+        air = ", ".join(f"{a:.1f}-{b:.1f} s" for a, b in ph["airborne"]) or "none"
+        out.append(f"airborne, armed: {air} ({ph['source']})")
+    else:
+        out.append(f"airborne: unknown, all time used ({ph['source']})")
+    return out
+
+
 def print_table(report) -> None:
     """Terminal table; reasons and warnings are listed under it, keyed by channel."""
     from rich.console import Console
@@ -157,6 +173,8 @@ def print_table(report) -> None:
               + f"; parsed {escape(d['parse'])}")
     for w in d["warnings"] + d["parse_notes"]:
         con.print(f"  note: {escape(w)}")
+    for line in flight_lines(d):
+        con.print(f"  {escape(line)}")
     table = Table(title=f"{d['method']} estimator; segments = agreeing/identified/found; "
                         "k in response units per unit stick")
     for col in TERMINAL_COLUMNS:

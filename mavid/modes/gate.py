@@ -126,3 +126,46 @@ def gate_channel(ch, ctx: Context, params: dict, sticks: dict[str, tuple], *,
         lk = links[max(i, 0)]
         ch.segments.append(seg)
         ch.segment_info[seg] = SegmentInfo(lk.mode if lk else "unknown", lk)
+
+
+def _series(get, *args):
+    """(t, v) of a Series-returning look-up, None when it raises or has < 2 samples."""
+    from mavid.errors import ChannelError
+
+    try:
+        s = get(*args)
+    except ChannelError:
+        return None
+    return None if s is None or s.t.size < 2 else (s.t, s.v)
+
+
+def gate_all(log: FlightLog, channels: dict, src, origin: float, *,
+             segment_kw: dict | None = None) -> Context | None:
+    """Gate every Channel of `channels` (ChannelErrors are left alone) in place.
+
+    src: the channel sources of the log (stick(axis), response(name), armed() -> Series on
+    channel time); origin: the log-clock time [s] of channel time 0. Returns the Context (also
+    set as each channel's `context`), None when no channel was built."""
+    from mavid.channels import Channel
+
+    built = [c for c in channels.values() if isinstance(c, Channel)]
+    if not built:
+        return None
+    lo = min(float(c.t[0]) for c in built)
+    hi = max(float(c.t[-1]) for c in built)
+    grid = np.arange(lo, hi + 0.05, 0.05)
+    sticks = {a: s for a in ("roll", "pitch", "yaw", "throttle")
+              if (s := _series(src.stick, a)) is not None}
+    ctx = context(log, origin, grid, armed=_series(src.armed), throttle=sticks.get("throttle"),
+                  altitude=_series(src.response, "altitude"))
+    for ch in built:
+        gate_channel(ch, ctx, log.params, sticks, segment_kw=segment_kw)
+        if ctx.timeline.family == "sub" and "MANUAL_CONTROL" in ch.source and ch.name in (
+                "roll", "pitch", "vx", "vy", "roll_rate", "pitch_rate"):
+            # ArduSub: MANUAL_CONTROL x/y are the forward/lateral thrust sticks
+            ch.segments, ch.segment_info = [], {}
+            ch.link_modes = []
+            ch.not_links = {"all modes": "MANUAL_CONTROL x/y are ArduSub's forward/lateral "
+                                         "thrust, not roll/pitch sticks"}
+        ch.context = ctx
+    return ctx
