@@ -72,9 +72,11 @@ def context(log: FlightLog, origin: float, grid: np.ndarray, *, armed=None, thro
     def shift(s):
         return None if s is None else (np.asarray(s[0]) + origin, np.asarray(s[1]))
 
+    tl = mode_timeline(log)
     ph = flight_phases(log, np.asarray(grid) + origin, armed=shift(armed),
-                       throttle=shift(throttle), altitude=shift(altitude))
-    return Context(mode_timeline(log), ph, origin)
+                       throttle=shift(throttle), altitude=shift(altitude),
+                       submerged=tl.family == "sub")
+    return Context(tl, ph, origin)
 
 
 def _links_on_grid(ctx: Context, channel: str, params: dict, t: np.ndarray

@@ -118,17 +118,22 @@ def _intervals(t: np.ndarray, on: np.ndarray) -> list[tuple[float, float]]:
 
 def flight_phases(log: FlightLog, grid: np.ndarray, *, armed: tuple | None = None,
                   throttle: tuple | None = None, altitude: tuple | None = None,
-                  transient: float = TRANSIENT_S) -> Phases:
+                  transient: float = TRANSIENT_S, submerged: bool = False) -> Phases:
     """Airborne, armed intervals on the time grid `grid` [s, log clock].
 
     armed/throttle/altitude: optional (t [s, log clock], values) series: arming state (1/0),
     the normalised throttle stick (-1..1) and the altitude [m] for the fallback detector.
+    submerged: a submarine (no ground phase: its armed time counts, no transient cut).
     """
     grid = np.asarray(grid, dtype=float)
     if grid.size < 2:
         return Phases([], "no data", known=False)
-    det = land_detector(log)
-    if det is not None:
+    det = None if submerged else land_detector(log)
+    if submerged:
+        if armed is None or not len(armed[0]):
+            return Phases([], "a submarine with no arming record", known=False)
+        airborne, source, transient = np.ones(grid.size, bool), "a submarine", 0.0
+    elif det is not None:
         t, air, source = det
         order = np.argsort(t, kind="stable")
         airborne = _held(np.asarray(t)[order], np.asarray(air, bool)[order], grid)
