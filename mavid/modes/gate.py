@@ -1,16 +1,20 @@
 """Where a channel may be fitted: inside a flight mode in which it is a second-order link of
 its stick, in an airborne piloted phase, away from sticks that move as much as its own.
 
-`gate_channels(log, channels, sticks, origin)` is the one place analyze, batch and live apply
-the mode semantics (mavid.modes.links) and flight phases (mavid.modes.phases) to the channels
-mavid.channels extracted: each Channel's `valid` is narrowed, its segments found again, mode
-changes cut them, and each segment gets its mode, link and expected_k (`segment_info`).
+`gate_all(log, channels, src, origin)` is where mavid.channels.extract_channels (so analyze
+and batch) applies the mode semantics (mavid.modes.links) and the flight phases
+(mavid.modes.phases): each Channel's `valid` is narrowed, its segments found again, mode changes
+cut them, and each segment gets its mode, link and expected_k (`segment_info`). A live link
+applies the same mapping one message at a time (mavid.modes.live.ModeTracker).
 
-Cross-coupling: a segment where another stick moves as much as the channel's own (standard
-deviation over the segment >= COUPLING x its own) is excluded, not fitted with both inputs:
-the estimator is single-input. The throttle is not a coupling stick of the attitude channels
-(it sets thrust or a climb rate, neither of which drives an angle or a rate), nor is a stick
-its own coupling (vx and pitch share the pitch stick).
+Cross-coupling: a segment is first trimmed where another stick starts moving in its padding
+(before the channel's own stick moves or after it stops); one where another stick still moves
+as much as the channel's own (standard deviation over the segment >= COUPLING x its own), or
+with too little left, is excluded, not fitted with both inputs: the estimator is
+single-input. Not for the mavid SITL, whose channels are independent plants by construction.
+The throttle is not a coupling stick of the attitude channels (it sets thrust or a climb rate,
+neither of which drives an angle or a rate), nor is a stick its own coupling (vx and pitch
+share the pitch stick).
 """
 
 from __future__ import annotations
@@ -23,9 +27,10 @@ from mavid.logs.flightlog import FlightLog
 from mavid.modes.links import STICK_OF, Link, link_for
 from mavid.modes.phases import Phases, flight_phases
 from mavid.modes.timeline import ModeTimeline, mode_timeline
-from mavid.segments import find_segments
+from mavid.segments import DEFAULT_MIN_LENGTH, DEFAULT_THRESHOLD, find_segments, rolling_std
 
 COUPLING = 1.0  # another stick moving this much (std ratio) excludes a segment
+CORE_WINDOW = 0.5  # s: rolling-std window that finds where the own stick moves in a segment
 COUPLERS = {"roll": ("pitch", "yaw"), "pitch": ("roll", "yaw"), "yaw": ("roll", "pitch"),
             "throttle": ("roll", "pitch", "yaw")}
 
@@ -87,16 +92,18 @@ def _links_on_grid(ctx: Context, channel: str, params: dict, t: np.ndarray
         return [link_for(None, "unknown", channel, params)], np.zeros(t.size, int)
     links = [link_for(tl.family, s.name, channel, params) for s in tl.spans]
     starts = np.array([s.t0 for s in tl.spans]) - ctx.origin
-    idx = np.searchsorted(starts, t, side="right") - 1
+    # before the first mode record: the first recorded mode (its message arrives late)
+    idx = np.clip(np.searchsorted(starts, t, side="right") - 1, 0, None)
     return links, idx
 
 
 def gate_channel(ch, ctx: Context, params: dict, sticks: dict[str, tuple], *,
                  segment_kw: dict | None = None) -> None:
-    """Narrow one Channel (in place) to its link modes and airborne time; segments again."""
+    """Narrow one Channel (in place) to its link modes and airborne time; segments again.
+    The mavid SITL's channels are independent plants (sitl/plant.py): no coupling check."""
     links, idx = _links_on_grid(ctx, ch.name, params, ch.t)
     ok_mode = np.array([lk is not None and lk.is_link for lk in links])
-    in_mode = (idx >= 0) & ok_mode[np.clip(idx, 0, None)]
+    in_mode = ok_mode[idx]
     cut = np.r_[False, idx[1:] != idx[:-1]]  # a mode change ends a segment
     airborne = ctx.phases.mask(ch.t + ctx.origin)
     before = ch.valid.copy()
@@ -112,22 +119,58 @@ def gate_channel(ch, ctx: Context, params: dict, sticks: dict[str, tuple], *,
         if lost_air > 0.005:
             ch.warnings.append(f"{100 * lost_air:.0f} % of the data left out: on the ground or "
                                f"in a takeoff/landing transient ({ctx.phases.source})")
-    segs = find_segments(ch.t, ch.u, ch.valid, **(segment_kw or {}))
+    kw = segment_kw or {}
+    segs = find_segments(ch.t, ch.u, ch.valid, **kw)
     ch.segments, ch.segment_info, ch.excluded = [], {}, []
     own = STICK_OF.get(ch.name)
-    others = {a: held(*sticks[a], ch.t) for a in COUPLERS.get(own, ()) if a in sticks}
+    others = {} if ctx.timeline.family == "mavid-sim" else {
+        a: held(*sticks[a], ch.t) for a in COUPLERS.get(own, ()) if a in sticks}
     for seg in segs:
-        m = (ch.t >= seg[0]) & (ch.t <= seg[1])
-        s_own = float(np.std(ch.u[m]))
-        worst = max(((float(np.std(v[m])), a) for a, v in others.items()), default=(0.0, ""))
-        if worst[0] >= COUPLING * s_own:
-            ch.excluded.append(f"{seg[0]:.1f}-{seg[1]:.1f} s: the {worst[1]} stick moves as "
-                               f"much as the {own} stick (std {worst[0]:.2f} vs {s_own:.2f})")
+        seg, why = _uncoupled(ch, seg, others, own, kw)
+        if why:
+            ch.excluded.append(why)
             continue
-        i = int(idx[np.flatnonzero(m)[0]])
-        lk = links[max(i, 0)]
+        m = (ch.t >= seg[0]) & (ch.t <= seg[1])
+        lk = links[int(idx[np.flatnonzero(m)[0]])]
         ch.segments.append(seg)
         ch.segment_info[seg] = SegmentInfo(lk.mode if lk else "unknown", lk)
+
+
+def _uncoupled(ch, seg: tuple[float, float], others: dict[str, np.ndarray], own: str | None,
+               kw: dict) -> tuple[tuple[float, float], str]:
+    """The segment trimmed so that no other stick starts moving in its padding (before the
+    channel's own stick moves, or after it stops), and the reason to exclude it ('' to keep):
+    another stick moving as much as its own over what is left, or too little left."""
+    thr = kw.get("threshold", DEFAULT_THRESHOLD)
+    m = (ch.t >= seg[0]) & (ch.t <= seg[1])
+    t = ch.t[m]
+    # the own stick's manoeuvre: first to last sample where it moves (CORE_WINDOW rolling std)
+    act = np.flatnonzero(rolling_std(ch.u[m], max(round(CORE_WINDOW / ch.dt), 2)) > thr)
+    if act.size == 0 or not others:
+        return seg, ""
+    core0, core1 = t[act[0]], t[act[-1]]
+    core = (t >= core0) & (t <= core1)
+    a, b = seg
+    for v in others.values():
+        vm = v[m]
+        busy = np.abs(vm - np.median(vm[core])) > 2.0 * thr  # off where it sat meanwhile
+        after = np.flatnonzero(busy & (t > core1))
+        before = np.flatnonzero(busy & (t < core0))
+        if after.size:
+            b = min(b, float(t[after[0]]))
+        if before.size:
+            a = max(a, float(t[before[-1]]))
+    label = f"{seg[0]:.1f}-{seg[1]:.1f} s"
+    if b - a < kw.get("min_length", DEFAULT_MIN_LENGTH) - 1e-9:
+        return seg, (f"{label}: another stick moves just before or after the {own} stick "
+                     "(too little left)")
+    m = (ch.t >= a) & (ch.t <= b)
+    s_own = float(np.std(ch.u[m]))
+    worst = max(((float(np.std(v[m])), ax) for ax, v in others.items()), default=(0.0, ""))
+    if worst[0] >= COUPLING * s_own:
+        return seg, (f"{label}: the {worst[1]} stick moves as much as the {own} stick "
+                     f"(std {worst[0]:.2f} vs {s_own:.2f})")
+    return (a, b), ""
 
 
 def _series(get, *args):
