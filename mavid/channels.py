@@ -197,8 +197,7 @@ def build_channel(name: str, u: Series, y: Series, y_unit: str,
         raise ChannelError(f"the data span {t1 - t0:.3g} s at {1 / dt:.3g} Hz: corrupt "
                            "timestamps?")
     t = t0 + dt * np.arange(n)
-    iu = np.clip(np.searchsorted(u.t, t, side="right") - 1, 0, u.t.size - 1)
-    uu = u.v[iu].astype(float)
+    uu = held_mean(u.t, u.v.astype(float), t, dt)
     yy = np.interp(t, y.t, y.v.astype(float))
     valid = _covered(u.t, t) & _covered(y.t, t)
     warnings = []
@@ -218,6 +217,30 @@ def build_channel(name: str, u: Series, y: Series, y_unit: str,
     segs = find_segments(t, uu, valid, **(segment_kw or {}))
     return Channel(name, t, uu, yy, dt, y_unit, f"u: {u.source}; y: {y.source}", valid, segs,
                    warnings, armed_fraction=armed_fraction)
+
+
+#: A stick sample stamped this close [s] to a grid point counts as at it (clock mapping
+#: jitter is ~1 us; real vehicle clocks tick in 1 ms, so no real sample is moved).
+HOLD_TOLERANCE = 1e-4
+
+
+def held_mean(ts: np.ndarray, v: np.ndarray, grid: np.ndarray, dt: float) -> np.ndarray:
+    """Mean over [grid, grid + dt) of the zero-order-held samples (ts [s], v): the input a
+    plant stepped at the grid rate sees on average. With the stick sampled at the grid rate it
+    is the sample at each grid point; sampled faster, it is not half a grid step late (taking
+    the sample at each grid point would be, and biases fitted delays low by that much)."""
+    if grid.size:
+        on_grid = grid[0] + np.round((ts - grid[0]) / dt) * dt
+        ts = np.where(np.abs(ts - on_grid) < HOLD_TOLERANCE, on_grid, ts)
+    if ts.size < 2:
+        return np.full(grid.size, float(v[0]) if v.size else 0.0)
+    area = np.concatenate([[0.0], np.cumsum(v[:-1] * np.diff(ts))])  # integral up to ts[i]
+
+    def integral(x: np.ndarray) -> np.ndarray:
+        i = np.clip(np.searchsorted(ts, x, side="right") - 1, 0, ts.size - 1)
+        return area[i] + v[i] * (x - ts[i])
+
+    return (integral(grid + dt) - integral(grid)) / dt
 
 
 def _covered(ts: np.ndarray, grid: np.ndarray) -> np.ndarray:

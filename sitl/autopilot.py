@@ -94,7 +94,7 @@ class Autopilot:
         self.compid = compid
         self.start_time = sc.start_time if start_time is None else float(start_time)
         rng = np.random.default_rng(seed)
-        self.dyn = Dynamics(sc)
+        self.dyn = Dynamics(sc, seed)
         self.dt = sc.dt
         self.pilot_every = max(1, int(round(1.0 / (sc.pilot.rate * sc.dt))))
         mode = pilot or sc.pilot.mode
@@ -710,6 +710,8 @@ class Autopilot:
             pre, post = d.models[name]
             rc = int(self.params.value(RCMAP[spec.axis]))
             bias = sc.hold_alt if name == "altitude" else 0.0
+            if d.wind is not None:  # the mean wind's force: y = F / stiffness at rest
+                bias += pre.k * float(d.wind.mean[CHANNELS.index(name)])
 
             def desc(m, sign=spec.sign, bias=bias):
                 return {"T": m.T, "zeta": m.zeta, "k": m.k * sign, "delay": m.delay,
@@ -745,9 +747,12 @@ class Autopilot:
             "events": self.events,
             "streams_hz": {k: (1.0 / v if v > 0 else 0.0) for k, v in self.interval.items()},
         }
+        if d.wind is not None:
+            truth["wind"] = d.wind.truth()
         if isinstance(pil, StepPilot):
             truth["pilot"]["operator"] = dict(pil.operator_params.__dict__)
             truth["pilot"]["references"] = pil.references()
-            truth["pilot"]["segments"] = [{"channel": g.channel, "t0": g.t0, "t1": g.t1}
-                                          for g in pil.segments]
+            truth["pilot"]["segments"] = [{"channel": g.channel, "t0": g.t0, "t1": g.t1,
+                                           "kind": g.kind} for g in pil.segments]
+            truth["pilot"]["excitations"] = pil.excitations()
         return truth

@@ -14,12 +14,13 @@ from dataclasses import replace
 from mavid.model import SecondOrder
 from sitl.plant import ChannelSim, wrap_pi
 from sitl.scenario import AXES, CHANNELS, ChannelSpec, Scenario
+from sitl.wind import CHANNEL_ORDER, Wind
 
 
 class Dynamics:
     """Integrates the airframe at the scenario's step dt; `step(sticks)` advances by dt."""
 
-    def __init__(self, sc: Scenario):
+    def __init__(self, sc: Scenario, seed: int = 0):
         self.sc = sc
         self.dt = sc.dt
         self.specs: dict[str, ChannelSpec] = dict(sc.channels)
@@ -37,6 +38,11 @@ class Dynamics:
         self._loop = [(self.sims[c], self._axis_index[self.specs[c].axis], self.specs[c].sign)
                       for c in CHANNELS]
         self.psi = 0.0  # heading [rad], 0 = north
+        # Wind: disturbances at the plant inputs (sitl.wind); None keeps the calm-air loop.
+        self.wind = Wind(sc.wind, sc.hold_alt, self.dt, seed) if sc.wind is not None else None
+        assert CHANNEL_ORDER == CHANNELS
+        self._dscale = [1.0] * len(CHANNELS)
+        self.disturbance = [0.0] * len(CHANNELS)  # applied over the last step
         self.north = 0.0  # [m] from home
         self.east = 0.0
 
@@ -66,7 +72,15 @@ class Dynamics:
         self.release_time = self.t
         for name in CHANNELS:
             self.sims[name].set_model(self.models[name][1])
+        self._rescale()
         return True
+
+    def _rescale(self) -> None:
+        """A gust is a force: in channel input units it is divided by the current control
+        effectiveness (a velocity channel's k rises at the drop, its gusts do not)."""
+        for i, c in enumerate(CHANNELS):
+            pre = self.models[c][0]
+            self._dscale[i] = pre.k / self.current_model(c).k if self.current_model(c).k else 1.0
 
     def reconfigure(self, name: str | None = None, **spec_changes: float) -> None:
         """Change a channel's physics (or, with name None, payload mass/arm) in flight.
@@ -86,6 +100,7 @@ class Dynamics:
         for c, models in new.items():
             self.models[c] = models
             self.sims[c].set_model(models[1] if self.released else models[0])
+        self._rescale()
 
     def outputs(self) -> dict[str, float]:
         """Channel outputs (deviations, bias excluded) by channel name."""
@@ -97,8 +112,14 @@ class Dynamics:
 
     def step(self, sticks: list[float]) -> None:
         """Advance by dt with the four stick axes (roll, pitch, throttle, yaw) held."""
-        for sim, ai, sign in self._loop:
-            sim.step(sign * sticks[ai])
+        if self.wind is None:
+            for sim, ai, sign in self._loop:
+                sim.step(sign * sticks[ai])
+        else:
+            d = self.wind.step()
+            self.disturbance = d
+            for (sim, ai, sign), di, sc in zip(self._loop, d, self._dscale, strict=True):
+                sim.step_disturbed(sign * sticks[ai], di * sc)
         dt = self.dt
         s = self.sims
         self.psi = wrap_pi(self.psi + s["yaw_rate"].y * dt)

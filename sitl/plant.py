@@ -33,7 +33,7 @@ def _zoh(A: np.ndarray, B: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray
 class ChannelSim:
     """One channel at a fixed step dt [s]; `step(u)` applies stick u over [t, t+dt)."""
 
-    __slots__ = ("model", "dt", "y", "v", "_p", "_gn", "_go", "_m", "_buf", "_i", "_n")
+    __slots__ = ("model", "dt", "y", "v", "_p", "_gn", "_go", "_gd", "_m", "_buf", "_i", "_n")
 
     def __init__(self, model: SecondOrder, dt: float, u0: float = 0.0):
         if dt <= 0:
@@ -55,12 +55,13 @@ class ChannelSim:
             m, frac = m + 1, 0.0
         tau = frac * dt
         phi_a, gam_a = _zoh(A, B, dt - tau)
-        phi, _ = _zoh(A, B, dt)
+        phi, gam_d = _zoh(A, B, dt)
         _, gam_b = _zoh(A, B, tau)
         g_old = phi_a @ gam_b
         self._p = (float(phi[0, 0]), float(phi[0, 1]), float(phi[1, 0]), float(phi[1, 1]))
         self._gn = (float(gam_a[0]), float(gam_a[1]))
         self._go = (float(g_old[0]), float(g_old[1]))
+        self._gd = (float(gam_d[0]), float(gam_d[1]))  # disturbance: no actuator delay
         if m != self._m:
             # Delay line of the last m + 2 inputs (ring buffer); a new delay keeps the history.
             fill = u_fill if u_fill is not None else (self._buf[self._i] if self._buf else 0.0)
@@ -95,6 +96,16 @@ class ChannelSim:
         y, v = self.y, self.v
         self.y = p00 * y + p01 * v + gn0 * u_new + go0 * u_old
         self.v = p10 * y + p11 * v + gn1 * u_new + go1 * u_old
+        return self.y
+
+
+    def step_disturbed(self, u: float, d: float) -> float:
+        """step(u) with a disturbance d (channel input units) at the plant input, held over the
+        step: a force or moment, so it bypasses the actuator delay."""
+        self.step(u)
+        gd0, gd1 = self._gd
+        self.y += gd0 * d
+        self.v += gd1 * d
         return self.y
 
 

@@ -22,6 +22,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -29,6 +30,7 @@ import numpy as np
 
 from mavid.errors import DataError
 from mavid.model import SecondOrder
+from sitl.manoeuvres import make_chirp, make_doublets, make_random
 from sitl.pilot import Operator, OperatorParams, random_operator
 from sitl.scenario import AXES, CHANNELS, Scenario
 
@@ -38,12 +40,17 @@ PRIMARY = {"roll": "roll", "pitch": "pitch", "throttle": "altitude", "yaw": "yaw
 
 @dataclass(frozen=True)
 class Segment:
-    """A manoeuvre on one channel: reference `steps` [(t [s], value [output units])]."""
+    """A manoeuvre on one channel: reference `steps` [(t [s], value [output units])]; kind
+    "steps", or "chirp"/"doublet"/"random" with `excite(t)` the stick added to the operator's
+    (whose reference then stays at zero)."""
 
     channel: str
     t0: float
     t1: float
     steps: tuple[tuple[float, float], ...]
+    kind: str = "steps"
+    excite: Callable[[float], float] | None = None
+    offset: float = 0.0  # [s] excite's time origin (a repeated programme's cycle start)
 
 
 def plan_steps(sc: Scenario, rng: np.random.Generator, drop_time: float | None = None,
@@ -55,8 +62,9 @@ def plan_steps(sc: Scenario, rng: np.random.Generator, drop_time: float | None =
     if split is None or not (0 < split < duration):
         split = duration / 2
     active = [c for c in CHANNELS if sc.channels[c].pilot]
+    kinds = sc.pilot.manoeuvres
     segs: list[Segment] = []
-    for p0, p1 in ((0.0, split), (split, duration)):
+    for phase, (p0, p1) in enumerate(((0.0, split), (split, duration))):
         if not active or p1 - p0 < 1.0:
             continue
         width = (p1 - p0) / len(active)
@@ -66,6 +74,10 @@ def plan_steps(sc: Scenario, rng: np.random.Generator, drop_time: float | None =
             lo, hi = spec.hold
             t = s0 + min(1.0, 0.1 * width)  # settle after the previous manoeuvre / the drop
             settle = min(hi, 0.3 * width)
+            kind = kinds[(i + phase) % len(kinds)]  # each channel gets each kind in turn
+            if kind != "steps":
+                segs.append(_excitation(sc, name, kind, s0, s1, t, s1 - settle, rng))
+                continue
             steps: list[tuple[float, float]] = []
             prev = 0.0
             while t + lo <= s1 - settle:
@@ -79,6 +91,20 @@ def plan_steps(sc: Scenario, rng: np.random.Generator, drop_time: float | None =
             steps.append((min(t, s1 - settle), 0.0))
             segs.append(Segment(name, s0, s1, tuple(steps)))
     return segs
+
+
+def _excitation(sc: Scenario, name: str, kind: str, s0: float, s1: float, t0: float,
+                t1: float, rng: np.random.Generator) -> Segment:
+    """A segment whose stick excitation is open loop (the operator holds zero under it)."""
+    sysid = sc.pilot.sysid
+    if kind == "chirp":
+        excite = make_chirp(sysid, t0, max(t1 - t0, 1.0))
+    elif kind == "doublet":
+        excite = make_doublets(sysid, t0, t1, sc.channels[name].hold, rng)
+    else:
+        excite = make_random(sysid, t0, t1, 1.0 / sc.pilot.rate,
+                             np.random.default_rng(rng.integers(2**63)))
+    return Segment(name, s0, s1, ((t0, 0.0), (t1, 0.0)), kind, excite)
 
 
 def loop_margins(op: OperatorParams, model: SecondOrder) -> tuple[float, float]:
@@ -155,9 +181,11 @@ class StepPilot:
     def _plan(self, t0: float, drop_time: float | None) -> None:
         """Plan one flight's manoeuvres starting at t0 [s] (appended to the timeline)."""
         segs = plan_steps(self.sc, self._rng, drop_time, self.duration)
-        segs = [Segment(g.channel, g.t0 + t0, g.t1 + t0, tuple((t + t0, v) for t, v in g.steps))
-                for g in segs]
+        segs = [replace(g, t0=g.t0 + t0, t1=g.t1 + t0, steps=tuple((t + t0, v) for t, v in g.steps),
+                        offset=t0) for g in segs]
         self.segments.extend(segs)
+        self._excitations = [g for g in self.segments if g.excite is not None]
+        self._excite: dict[str, Segment | None] = {}
         for axis in AXES:
             ev: list[tuple[float, str, float]] = [(t0, PRIMARY[axis], 0.0)]
             for seg in segs:
@@ -182,12 +210,19 @@ class StepPilot:
                 i += 1
             self._ptr[axis] = i
             _, ch, r = ev[i]
+            if self._excitations:
+                self._excite[axis] = next((g for g in self._excitations if g.t0 <= t < g.t1
+                                           and self.sc.channels[g.channel].axis == axis), None)
             if ch != self.focus[axis]:
                 self.ops[ch].reset(self.sticks[axis])
                 self.focus[axis] = ch
             self.ref[axis] = r
             s = self.scale[ch]
-            self.sticks[axis] = self.ops[ch].step(r / s, outputs[ch] / s)
+            stick = self.ops[ch].step(r / s, outputs[ch] / s)
+            g = self._excite.get(axis)
+            if g is not None and g.excite is not None:
+                stick = min(1.0, max(-1.0, stick + g.excite(t - g.offset)))
+            self.sticks[axis] = stick
         return self.sticks
 
     def resume(self, axis: str, stick: float) -> None:
@@ -199,7 +234,23 @@ class StepPilot:
         """Reference steps per channel (for the truth file)."""
         out: dict[str, list[tuple[float, float]]] = {}
         for seg in self.segments:
-            out.setdefault(seg.channel, []).extend(seg.steps)
+            if seg.kind == "steps":
+                out.setdefault(seg.channel, []).extend(seg.steps)
+        return out
+
+    def excitations(self) -> list[dict]:
+        """Open-loop stick excitations (chirps, doublets, random) for the truth file."""
+        out = []
+        for g in self.segments:
+            describe = getattr(g.excite, "describe", None)
+            if describe is not None:
+                d = describe()
+                for key in ("t0", "t1"):
+                    if key in d:
+                        d[key] += g.offset
+                if "pulses" in d:
+                    d["pulses"] = [[p[0] + g.offset, *p[1:]] for p in d["pulses"]]
+                out.append(dict(d, channel=g.channel, axis=self.sc.channels[g.channel].axis))
         return out
 
 

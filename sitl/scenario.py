@@ -30,7 +30,17 @@ Top level
            programme (relative to the scenario file); rate [Hz] = 50; random = false (true: a
            random operator from the population per seed); gain, lead, integral,
            reaction_delay, neuromuscular_lag, remnant, remnant_bw (OperatorParams overrides);
-           split [s] = drop_time (when the steps programme starts its second round of channels)
+           split [s] = drop_time (when the steps programme starts its second round of channels);
+           manoeuvres = ["steps"]: what the built-in pilot flies in each channel's segment, taken
+           in turn ("steps": reference steps; "chirp": an ArduPilot SYSID exponential sweep added
+           to the stick; "doublet": stick doublets; "random": band-limited random stick), with
+           the SYSID-mode parameters sid_magnitude [stick] = 0.2 (also the doublet and random
+           amplitude), sid_f_start_hz = 0.2, sid_f_stop_hz = 4.0, sid_t_rec [s] = 0 (0: the
+           segment's length), sid_t_fade_in [s] = 2.0, sid_t_fade_out [s] = 2.0
+wind       (or [wind]) = {speed [m/s] = 0, direction [deg, from] = 0, turbulence = "calm" |
+           "light" | "moderate" | "severe", w20 [m/s] (overrides the level), span [m] = 0.5,
+           scale = 1.0}: mean wind + Dryden turbulence as disturbances at every channel's
+           plant input (sitl/wind.py); absent: calm air
 [streams]  MESSAGE_NAME = rate [Hz] (0 disables); defaults in DEFAULT_STREAMS
 """
 
@@ -45,6 +55,7 @@ from typing import Any
 
 from mavid.errors import DataError
 from mavid.model import PayloadChannel, SecondOrder
+from sitl.wind import W20_KT, WindSpec
 
 SCENARIO_DIR = Path(__file__).resolve().parent / "scenarios"
 
@@ -106,6 +117,21 @@ DEFAULT_CHANNELS: dict[str, ChannelSpec] = {
 }
 
 
+MANOEUVRES = ("steps", "chirp", "doublet", "random")
+
+
+@dataclass(frozen=True)
+class SysidSpec:
+    """ArduPilot SYSID-mode chirp (SID_* parameters) and the doublet/random amplitude."""
+
+    magnitude: float = 0.2  # [stick]
+    f_start_hz: float = 0.2
+    f_stop_hz: float = 4.0
+    t_rec: float = 0.0  # [s]; 0: as long as the channel's segment allows
+    t_fade_in: float = 2.0
+    t_fade_out: float = 2.0
+
+
 @dataclass(frozen=True)
 class PilotSpec:
     mode: str = "steps"
@@ -117,6 +143,8 @@ class PilotSpec:
     # drop time. A pilot who does not know when the payload goes sets it elsewhere, so a
     # manoeuvre straddles the drop.
     split: float | None = None
+    manoeuvres: tuple[str, ...] = ("steps",)
+    sysid: SysidSpec = field(default_factory=SysidSpec)
 
 
 @dataclass(frozen=True)
@@ -143,6 +171,7 @@ class Scenario:
     channels: dict[str, ChannelSpec] = field(default_factory=lambda: dict(DEFAULT_CHANNELS))
     pilot: PilotSpec = field(default_factory=PilotSpec)
     streams: dict[str, float] = field(default_factory=lambda: dict(DEFAULT_STREAMS))
+    wind: WindSpec | None = None
     source: str = "<defaults>"
 
     def payload_channel(self, name: str, payload_mass: float | None = None) -> PayloadChannel:
@@ -207,8 +236,28 @@ def parse_scenario(data: dict[str, Any], source: str = "<dict>",
                    base_dir: Path | None = None) -> Scenario:
     """Build a Scenario from a parsed mapping (as a TOML/JSON file holds it)."""
     r = _Reader(data, source)
-    base = Scenario()
     kw: dict[str, Any] = {"source": source}
+    kw.update(_top_level(r, source))
+    kw.update(_payload(r.table("payload")))
+    kw.update(_vehicle(r.table("vehicle")))
+    kw["channels"] = _channels(r.table("channels"), source)
+    kw["pilot"] = _pilot(r.table("pilot"), source, base_dir)
+    kw["streams"] = _streams(r.table("streams"), source)
+    kw["wind"] = _wind(r.table("wind"), source) if "wind" in data else None
+    r.done()
+    sc = Scenario(**kw)
+    if sc.drop_time is not None and sc.drop_time > sc.duration:
+        raise DataError(f"scenario {source}: drop_time {sc.drop_time} s is after the end of the "
+                        f"flight (duration {sc.duration} s)")
+    return sc
+
+
+_BASE = Scenario()
+
+
+def _top_level(r: _Reader, source: str) -> dict[str, Any]:
+    base = _BASE
+    kw: dict[str, Any] = {}
     kw["name"] = r.string("name", Path(source).stem if source.endswith((".toml", ".json"))
                           else base.name)
     kw["description"] = r.string("description", "")
@@ -219,55 +268,67 @@ def parse_scenario(data: dict[str, Any], source: str = "<dict>",
     kw["drop_event_in_log"] = r.boolean("drop_event_in_log", base.drop_event_in_log)
     kw["start_time"] = r.number("start_time", base.start_time, lo=0.0, hi=4e9)
     kw["client_timeout"] = r.number("client_timeout", base.client_timeout, lo=0.05, hi=60)
+    return kw
 
-    pl = r.table("payload")
-    kw["payload_mass"] = pl.number("mass", base.payload_mass, lo=0.0, hi=1e3)
-    kw["payload_arm"] = pl.number("arm", base.payload_arm, lo=0.0, hi=100.0)
-    kw["payload_servo"] = int(pl.number("servo", base.payload_servo, lo=1, hi=32))
-    kw["release_pwm"] = int(pl.number("release_pwm", base.release_pwm, lo=800, hi=2200))
+
+def _payload(pl: _Reader) -> dict[str, Any]:
+    base = _BASE
+    kw = {"payload_mass": pl.number("mass", base.payload_mass, lo=0.0, hi=1e3),
+          "payload_arm": pl.number("arm", base.payload_arm, lo=0.0, hi=100.0),
+          "payload_servo": int(pl.number("servo", base.payload_servo, lo=1, hi=32)),
+          "release_pwm": int(pl.number("release_pwm", base.release_pwm, lo=800, hi=2200))}
     pl.done()
+    return kw
 
-    ve = r.table("vehicle")
-    kw["home_lat"] = ve.number("home_lat", base.home_lat, lo=-90, hi=90)
-    kw["home_lon"] = ve.number("home_lon", base.home_lon, lo=-180, hi=180)
-    kw["home_alt"] = ve.number("home_alt", base.home_alt, lo=-500, hi=9000)
-    kw["hold_alt"] = ve.number("hold_alt", base.hold_alt, lo=0.0, hi=10000)
-    kw["battery_cells"] = int(ve.number("battery_cells", base.battery_cells, lo=1, hi=14))
+
+def _vehicle(ve: _Reader) -> dict[str, Any]:
+    base = _BASE
+    kw = {"home_lat": ve.number("home_lat", base.home_lat, lo=-90, hi=90),
+          "home_lon": ve.number("home_lon", base.home_lon, lo=-180, hi=180),
+          "home_alt": ve.number("home_alt", base.home_alt, lo=-500, hi=9000),
+          "hold_alt": ve.number("hold_alt", base.hold_alt, lo=0.0, hi=10000),
+          "battery_cells": int(ve.number("battery_cells", base.battery_cells, lo=1, hi=14))}
     ve.done()
+    return kw
 
-    ch = r.table("channels")
+
+def _channels(ch: _Reader, source: str) -> dict[str, ChannelSpec]:
     channels = dict(DEFAULT_CHANNELS)
     for name in ch.keys():
         if name not in CHANNELS:
             raise DataError(f"scenario {source}: unknown channel [channels.{name}] "
                             f"(channels: {', '.join(CHANNELS)})")
-        c = ch.table(name)
-        d = DEFAULT_CHANNELS[name]
-        hold = c.pair("hold", d.hold)
-        arm = c.number("arm", -1.0 if d.arm is None else d.arm, lo=-1.0, hi=100)
-        axis = c.string("axis", d.axis)
-        if axis not in AXES:
-            raise DataError(f"scenario {source}: channels.{name}.axis must be one of "
-                            f"{', '.join(AXES)}, not {axis!r}")
-        channels[name] = ChannelSpec(
-            inertia=c.number("inertia", d.inertia, lo=1e-6, hi=1e6),
-            damping=c.number("damping", d.damping, lo=0.0, hi=1e6),
-            stiffness=c.number("stiffness", d.stiffness, lo=1e-6, hi=1e6),
-            effectiveness=c.number("effectiveness", d.effectiveness, lo=-1e6, hi=1e6),
-            delay=c.number("delay", d.delay, lo=0.0, hi=2.0),
-            noise=c.number("noise", d.noise, lo=0.0, hi=1e3),
-            axis=axis,
-            sign=1.0 if c.number("sign", d.sign, lo=-1, hi=1) >= 0 else -1.0,
-            arm=None if arm < 0 else arm,
-            amplitude=c.number("amplitude", d.amplitude, lo=0.0, hi=1e3),
-            hold=hold,
-            pilot=c.boolean("pilot", d.pilot),
-        )
-        c.done()
+        channels[name] = _channel(ch.table(name), DEFAULT_CHANNELS[name], name, source)
     ch.done()
-    kw["channels"] = channels
+    return channels
 
-    pi = r.table("pilot")
+
+def _channel(c: _Reader, d: ChannelSpec, name: str, source: str) -> ChannelSpec:
+    hold = c.pair("hold", d.hold)
+    arm = c.number("arm", -1.0 if d.arm is None else d.arm, lo=-1.0, hi=100)
+    axis = c.string("axis", d.axis)
+    if axis not in AXES:
+        raise DataError(f"scenario {source}: channels.{name}.axis must be one of "
+                        f"{', '.join(AXES)}, not {axis!r}")
+    spec = ChannelSpec(
+        inertia=c.number("inertia", d.inertia, lo=1e-6, hi=1e6),
+        damping=c.number("damping", d.damping, lo=0.0, hi=1e6),
+        stiffness=c.number("stiffness", d.stiffness, lo=1e-6, hi=1e6),
+        effectiveness=c.number("effectiveness", d.effectiveness, lo=-1e6, hi=1e6),
+        delay=c.number("delay", d.delay, lo=0.0, hi=2.0),
+        noise=c.number("noise", d.noise, lo=0.0, hi=1e3),
+        axis=axis,
+        sign=1.0 if c.number("sign", d.sign, lo=-1, hi=1) >= 0 else -1.0,
+        arm=None if arm < 0 else arm,
+        amplitude=c.number("amplitude", d.amplitude, lo=0.0, hi=1e3),
+        hold=hold,
+        pilot=c.boolean("pilot", d.pilot),
+    )
+    c.done()
+    return spec
+
+
+def _pilot(pi: _Reader, source: str, base_dir: Path | None) -> PilotSpec:
     mode = pi.string("mode", "steps")
     if mode not in ("steps", "programme", "none"):
         raise DataError(f"scenario {source}: pilot.mode must be steps, programme or none, "
@@ -287,11 +348,25 @@ def parse_scenario(data: dict[str, Any], source: str = "<dict>",
         if key in pi.data:
             op[key] = pi.number(key, 0.0, lo=0.0, hi=100.0)
     split = pi.number("split", -1.0, lo=-1.0) if "split" in pi.data else None
-    kw["pilot"] = PilotSpec(mode, prog_path, pi.number("rate", 50.0, lo=1.0, hi=1000.0),
-                            pi.boolean("random", False), op, split)
+    manoeuvres = pi.strings("manoeuvres", ("steps",), MANOEUVRES)
+    base = SysidSpec()
+    sysid = SysidSpec(
+        magnitude=pi.number("sid_magnitude", base.magnitude, lo=0.0, hi=1.0),
+        f_start_hz=pi.number("sid_f_start_hz", base.f_start_hz, lo=1e-3, hi=100.0),
+        f_stop_hz=pi.number("sid_f_stop_hz", base.f_stop_hz, lo=1e-3, hi=100.0),
+        t_rec=pi.number("sid_t_rec", base.t_rec, lo=0.0, hi=1e4),
+        t_fade_in=pi.number("sid_t_fade_in", base.t_fade_in, lo=0.0, hi=1e4),
+        t_fade_out=pi.number("sid_t_fade_out", base.t_fade_out, lo=0.0, hi=1e4))
+    if sysid.f_stop_hz < sysid.f_start_hz:
+        raise DataError(f"scenario {source}: pilot.sid_f_stop_hz ({sysid.f_stop_hz}) is below "
+                        f"pilot.sid_f_start_hz ({sysid.f_start_hz})")
+    spec = PilotSpec(mode, prog_path, pi.number("rate", 50.0, lo=1.0, hi=1000.0),
+                     pi.boolean("random", False), op, split, manoeuvres, sysid)
     pi.done()
+    return spec
 
-    st = r.table("streams")
+
+def _streams(st: _Reader, source: str) -> dict[str, float]:
     streams = dict(DEFAULT_STREAMS)
     for key in st.keys():
         if key.upper() not in DEFAULT_STREAMS:
@@ -299,14 +374,22 @@ def parse_scenario(data: dict[str, Any], source: str = "<dict>",
                             f"({', '.join(DEFAULT_STREAMS)})")
         streams[key.upper()] = st.number(key, 0.0, lo=0.0, hi=1000.0)
     st.done()
-    kw["streams"] = streams
-    r.done()
+    return streams
 
-    sc = Scenario(**kw)
-    if sc.drop_time is not None and sc.drop_time > sc.duration:
-        raise DataError(f"scenario {source}: drop_time {sc.drop_time} s is after the end of the "
-                        f"flight (duration {sc.duration} s)")
-    return sc
+
+def _wind(w: _Reader, source: str) -> WindSpec:
+    level = w.string("turbulence", "calm")
+    if level not in W20_KT:
+        raise DataError(f"scenario {source}: wind.turbulence must be one of "
+                        f"{', '.join(W20_KT)}, not {level!r}")
+    w20 = w.number("w20", -1.0, lo=0.0, hi=100.0) if "w20" in w.data else None
+    spec = WindSpec(speed=w.number("speed", 0.0, lo=0.0, hi=60.0),
+                    direction=w.number("direction", 0.0, lo=-360.0, hi=360.0),
+                    turbulence=level, w20=w20,
+                    span=w.number("span", 0.5, lo=0.05, hi=20.0),
+                    scale=w.number("scale", 1.0, lo=0.0, hi=100.0))
+    w.done()
+    return spec
 
 
 class _Reader:
@@ -355,6 +438,19 @@ class _Reader:
         if not isinstance(v, bool):
             raise DataError(f"{self._where(key)} must be true or false, not {v!r}")
         return v
+
+    def strings(self, key: str, default: tuple[str, ...], allowed: tuple[str, ...]
+                ) -> tuple[str, ...]:
+        v = self._get(key)
+        if v is None:
+            return default
+        if isinstance(v, str):
+            v = [v]
+        if not (isinstance(v, list) and v and all(isinstance(x, str) and x in allowed
+                                                  for x in v)):
+            raise DataError(f"{self._where(key)} must be a list of {', '.join(allowed)}, "
+                            f"not {v!r}")
+        return tuple(v)
 
     def pair(self, key: str, default: tuple[float, float]) -> tuple[float, float]:
         v = self._get(key)

@@ -203,3 +203,36 @@ def test_rc_without_valid_pwm_is_explained(tmp_path):
     err = extract_channels(log, ["roll"])["roll"]
     assert isinstance(err, ChannelError)
     assert "no usable roll stick input" in str(err) and "chan1_raw" in str(err)
+
+
+def test_held_stick_is_not_late_by_clock_jitter_or_a_faster_stick():
+    """The stick on the grid is the mean of the held samples over each grid step: a sample
+    stamped a microsecond after a grid point is at it, and a stick sampled faster than the grid
+    is averaged instead of taken half a grid step late (issue 11: delays 20 ms low)."""
+    from mavid.channels import Series, build_channel
+
+    rng = np.random.default_rng(0)
+    t = np.arange(500) * 0.02
+    v = rng.uniform(-1, 1, t.size)
+    jitter = rng.uniform(-1e-6, 1e-6, t.size)
+    ch = build_channel("roll", Series(t + jitter, v, "rc"), Series(t, np.sin(t), "att"), "deg")
+    assert np.allclose(ch.u[:-1], v[:ch.u.size - 1], atol=1e-3)
+    # Stick at 100 Hz, response at 50 Hz: the grid value is the mean of the two samples.
+    t2 = np.arange(1000) * 0.01
+    v2 = rng.uniform(-1, 1, t2.size)
+    ch = build_channel("roll", Series(t2, v2, "rc"), Series(t, np.sin(t), "att"), "deg")
+    assert np.allclose(ch.u[:-1], 0.5 * (v2[0:-2:2] + v2[1:-1:2])[:ch.u.size - 1], atol=1e-3)
+
+
+def test_sitl_delay_is_recovered_from_the_tlog(tmp_path):
+    """End to end through RC_CHANNELS/ATTITUDE time stamps: the roll delay within 5 ms."""
+    import sitl
+    from mavid.analysis import analyze_log
+
+    path = tmp_path / "d.tlog"
+    truth = sitl.record("no-drop", seed=0, path=path, duration=90.0)
+    rep = analyze_log(path, channels=["roll", "pitch"], drop=False)
+    for c in rep.channels:
+        assert c.result is not None
+        assert c.result.delay == pytest.approx(truth["channels"][c.name]["before"]["delay"],
+                                               abs=0.005)
