@@ -52,6 +52,8 @@ class ChannelResult:
     n_identified: int = 0
     n_agree: int = 0
     warnings: list[str] = field(default_factory=list)
+    frequency: dict | None = None  # mavid.frequency.channel: measured response vs the model
+    response: object = field(default=None, repr=False)  # its FrequencyResponse (plots)
 
     def to_dict(self) -> dict:
         if self.result is None:
@@ -71,6 +73,8 @@ class ChannelResult:
         d["dt"] = ch.dt if ch is not None else None
         d["segments"] = {"found": self.n_segments, "identified": self.n_identified,
                          "agree": self.n_agree}
+        if self.frequency is not None:
+            d["frequency"] = self.frequency
         return d
 
 
@@ -135,7 +139,7 @@ def log_duration(log: FlightLog) -> float:
 def analyze_log(path: str | Path, *, channels: list[str] | None = None, t0: float | None = None,
                 t1: float | None = None, sysid: int | None = None, method: str = "default",
                 progress: bool = False, log: FlightLog | None = None,
-                drop: bool = True) -> AnalysisReport:
+                drop: bool = True, frequency: bool = True) -> AnalysisReport:
     """Load (unless `log` is given), extract channels, identify each, and (drop=True) report
     the payload drop; never raises for a channel that cannot be identified (its
     ChannelResult carries the reason)."""
@@ -150,6 +154,10 @@ def analyze_log(path: str | Path, *, channels: list[str] | None = None, t0: floa
     t_id = time.perf_counter() - tic - t_load - t_chan
     report = AnalysisReport(str(path), log.format, log_duration(log), log, results, method,
                             {"load": t_load, "channels": t_chan, "identify": t_id})
+    if frequency:  # the model checked against the measured frequency response (issue 16)
+        from mavid.frequency.channel import attach_frequency
+
+        attach_frequency(report)
     if drop:
         attach_drop(report, chans, method)
     return report

@@ -721,6 +721,7 @@ class Autopilot:
                 "input": f"u = (RC_CHANNELS.chan{rc}_raw - 1500) / 500 (stick -1..1)",
                 "output": OUTPUT_FIELD[name],
                 "noise_std": spec.noise,
+                "actuator_lag": spec.lag,
                 "physical": {"inertia": spec.inertia, "damping": spec.damping,
                              "stiffness": spec.stiffness, "effectiveness": spec.effectiveness,
                              "arm": (spec.arm if spec.arm is not None else d.payload_arm)

@@ -32,7 +32,8 @@ class Dynamics:
         self.sims: dict[str, ChannelSim] = {}
         for name in CHANNELS:
             self.models[name] = self._models(name)
-            self.sims[name] = ChannelSim(self.models[name][0], self.dt)
+            self.sims[name] = ChannelSim(self.models[name][0], self.dt,
+                                         lag=self.specs[name].lag)
         self._axis_index = {a: i for i, a in enumerate(AXES)}
         self._loop = [(self.sims[c], self._axis_index[self.specs[c].axis], self.specs[c].sign)
                       for c in CHANNELS]

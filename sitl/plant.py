@@ -33,12 +33,18 @@ def _zoh(A: np.ndarray, B: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray
 class ChannelSim:
     """One channel at a fixed step dt [s]; `step(u)` applies stick u over [t, t+dt)."""
 
-    __slots__ = ("model", "dt", "y", "v", "_p", "_gn", "_go", "_m", "_buf", "_i", "_n")
+    __slots__ = ("model", "dt", "y", "v", "_p", "_gn", "_go", "_m", "_buf", "_i", "_n",
+                 "_lag", "_a")
 
-    def __init__(self, model: SecondOrder, dt: float, u0: float = 0.0):
+    def __init__(self, model: SecondOrder, dt: float, u0: float = 0.0, lag: float = 0.0):
+        """lag [s]: an extra first-order actuator pole 1/(lag s + 1) before the delay (a
+        deliberately third-order plant; 0: none); its state advances exactly over each step
+        and its new value is what the second-order link sees for that step (dt << lag)."""
         if dt <= 0:
             raise ValueError("integration step dt must be > 0 s")
         self.dt = dt
+        self._lag = 1.0 - math.exp(-dt / lag) if lag > 0 else 0.0
+        self._a = u0
         self.y = 0.0  # output deviation (bias excluded)
         self.v = 0.0  # its time derivative
         self._buf: list[float] = []
@@ -79,6 +85,9 @@ class ChannelSim:
 
     def step(self, u: float) -> float:
         """Advance by dt with stick u held; returns the new output y (bias excluded)."""
+        if self._lag:
+            self._a += self._lag * (u - self._a)
+            u = self._a
         b = self._buf
         n = self._n
         i = self._i + 1

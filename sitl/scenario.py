@@ -25,7 +25,8 @@ Top level
            deflection), arm [m] (angular kinds; default payload.arm), amplitude (largest
            reference step of the built-in pilot, output units), hold = [min, max] [s] (how long
            the pilot holds each reference step), pilot (true: the built-in pilot flies steps
-           on this channel; false: it only holds the channel at zero)
+           on this channel; false: it only holds the channel at zero), lag [s] = 0 (an extra
+           actuator pole 1/(lag s + 1): a third-order plant the second-order model cannot fit)
 [pilot]    mode = "steps" | "programme" | "none"; programme = path of a CSV/JSON stick
            programme (relative to the scenario file); rate [Hz] = 50; random = false (true: a
            random operator from the population per seed); gain, lead, integral,
@@ -89,6 +90,7 @@ class ChannelSpec:
     amplitude: float = 0.2
     hold: tuple[float, float] = (1.5, 3.5)
     pilot: bool = True
+    lag: float = 0.0  # [s] extra actuator pole (a third-order plant for model-order tests)
 
 
 # T, zeta and k follow from these (see truth JSON): roll T 0.25 -> 0.20 s, pitch 0.25 -> 0.21 s.
@@ -262,6 +264,7 @@ def parse_scenario(data: dict[str, Any], source: str = "<dict>",
             amplitude=c.number("amplitude", d.amplitude, lo=0.0, hi=1e3),
             hold=hold,
             pilot=c.boolean("pilot", d.pilot),
+            lag=c.number("lag", d.lag, lo=0.0, hi=2.0),
         )
         c.done()
     ch.done()

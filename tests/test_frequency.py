@@ -1,0 +1,126 @@
+"""Measured frequency response (Welch + coherence bounds), the model check, the loop figures."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from chirpflight import record_chirp
+
+from mavid.analysis import analyze_log
+from mavid.errors import DataError
+from mavid.frequency import (
+    bandwidth,
+    check_model,
+    estimate,
+    loop_figures,
+    measured_bandwidth,
+    model_response,
+)
+from mavid.frequency.chirp import chirp
+from mavid.model import SecondOrder
+
+DT = 0.02
+TRUE = SecondOrder(0.25, 0.45, 20.0, 0.06)
+
+
+def _chirp_record(seed: int, noise: float = 0.5, model: SecondOrder = TRUE):
+    rng = np.random.default_rng(seed)
+    t = np.arange(0.0, 90.0, DT)
+    u, _ = chirp(t, 0.3, 0.1, 5.0, 85.0, t_fade_in=2.0)
+    return u, model.simulate(u, DT) + rng.normal(0.0, noise, t.size)
+
+
+def test_welch_matches_known_response_within_bounds():
+    shares = []
+    for seed in range(8):
+        u, y = _chirp_record(seed)
+        fr = estimate(u, y, DT, f_band=(0.1, 5.0))
+        lo, hi = fr.band_hz
+        assert lo < 0.3 and hi > 2.0  # the chirp excites and the response is coherent there
+        W = model_response(TRUE, fr.f, DT)
+        inside = np.abs(W - fr.H) <= fr.radius
+        shares.append(inside[fr.coherent].mean())
+        assert check_model(TRUE, fr).passed
+    # 95 % circles: the truth inside about 95 % of the coherent band on average
+    assert 0.85 <= np.mean(shares) <= 1.0
+    # and the bounds are not vacuous: a 20 % slower model falls outside most of the band
+    u, y = _chirp_record(0)
+    fr = estimate(u, y, DT, f_band=(0.1, 5.0))
+    assert check_model(TRUE.with_(T=0.3), fr).passed is False
+
+
+def test_bounds_shrink_with_less_noise():
+    u, y1 = _chirp_record(1, noise=1.0)
+    _, y2 = _chirp_record(1, noise=0.1)
+    a, b = estimate(u, y1, DT, f_band=(0.1, 5.0)), estimate(u, y2, DT, f_band=(0.1, 5.0))
+    both = a.coherent & b.coherent
+    assert np.median(b.radius[both] / a.radius[both]) < 0.5
+    assert b.coherent.sum() >= a.coherent.sum()
+
+
+def test_third_order_plant_fails_check():
+    lagged = SecondOrder(0.25, 0.45, 20.0, 0.06)
+    rng = np.random.default_rng(3)
+    t = np.arange(0.0, 90.0, DT)
+    u, _ = chirp(t, 0.3, 0.1, 5.0, 85.0)
+    a = math.exp(-DT / 0.15)
+    from scipy import signal
+
+    ul = signal.lfilter([1 - a], [1, -a], u)  # actuator pole 1/(0.15 s + 1)
+    y = lagged.simulate(ul, DT) + rng.normal(0, 0.05, t.size)
+    fr = estimate(u, y, DT, f_band=(0.1, 5.0))
+    # the best second-order-plus-delay description of it still disagrees
+    from mavid.identify import identify
+
+    res = identify(t, u, y)
+    chk = check_model(res.model, fr)
+    assert chk.passed is False, chk.reason
+
+
+def test_model_response_and_loop_figures():
+    f = np.linspace(0.05, 3.0, 50)
+    fine = model_response(TRUE, f, 1e-4)
+    cont = model_response(TRUE, f)
+    assert np.max(np.abs(fine - cont) / np.abs(cont)) < 1e-2  # ZOH -> continuous as dt -> 0
+    wb = bandwidth(TRUE)
+    g = np.abs(model_response(TRUE, np.array([wb / (2 * np.pi)])))[0] / TRUE.k
+    assert g == pytest.approx(1 / math.sqrt(2), rel=1e-9)
+    lf = loop_figures(TRUE)
+    assert lf["delay_phase_lag_deg"] == pytest.approx(math.degrees(wb * 0.06))
+    ph = math.degrees(np.angle(model_response(TRUE, np.array([wb / (2 * np.pi)]))[0]))
+    assert (lf["phase_at_bandwidth_deg"] - ph) % 360 == pytest.approx(0, abs=1e-6)
+
+
+def test_measured_bandwidth_near_model():
+    u, y = _chirp_record(2, noise=0.05)
+    fr = estimate(u, y, DT, f_band=(0.1, 5.0))
+    mb = measured_bandwidth(fr)
+    assert mb is not None
+    assert mb["bandwidth_rad_s"] == pytest.approx(bandwidth(TRUE), rel=0.1)
+
+
+def test_bad_input_is_a_clear_error():
+    with pytest.raises(DataError, match="constant"):
+        estimate(np.ones(500), np.zeros(500), DT)
+    with pytest.raises(DataError, match="NaN"):
+        estimate(np.r_[np.nan, np.ones(499)], np.zeros(500), DT)
+    with pytest.raises(DataError, match="samples"):
+        estimate(np.ones(10), np.zeros(10), DT)
+
+
+def test_sitl_chirp_flights_check_and_trust(tmp_path):
+    """On the SITL: a second-order plant passes, the third-order one (actuator pole) fails and
+    its fit is not trustworthy."""
+    good, _ = record_chirp(tmp_path, "good")
+    bad, _ = record_chirp(tmp_path, "bad", lag=0.1)
+    rg = analyze_log(good, channels=["roll"], drop=False).channels[0]
+    rb = analyze_log(bad, channels=["roll"], drop=False).channels[0]
+    assert rg.frequency["check"]["passed"] is True
+    assert rg.result.trustworthy
+    assert rb.frequency["check"]["passed"] is False
+    assert not rb.result.trustworthy
+    assert any("frequency check failed" in w for w in rb.result.warnings)
+    d = rb.to_dict()["frequency"]
+    assert d["model"]["bandwidth_hz"] > 0 and d["check"]["share_within_bounds"] < 0.7
