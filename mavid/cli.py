@@ -21,6 +21,7 @@ COMMANDS = {
     "demo": "mavid.commands.demo",
     "batch": "mavid.commands.batch",
     "fleet-report": "mavid.commands.fleet_report",
+    "compare": "mavid.commands.compare",
 }
 
 

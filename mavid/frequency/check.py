@@ -6,9 +6,14 @@ discretisation the estimator and the simulator use), evaluated on the unit circl
 it is the continuous W(jw) = k e^(-jw delay) / (1 - T^2 w^2 + 2 j T zeta w).
 
 `check_model` counts the coherent frequencies where the model lies inside the measured 95 %
-confidence circle; the check passes when that share is at least MIN_SHARE (with a correct model
-about 95 % are expected; adjacent Welch bins are correlated, so short records scatter more).
-With fewer than MIN_POINTS coherent frequencies it is inconclusive and says so.
+confidence circle, widened to at least TOLERANCE |H| (about 1 dB in gain and 7 deg in phase,
+the size of mismatch Tischler & Remple, *Aircraft and Rotorcraft System Identification*, 2nd
+ed., ch. 11, accept as a good model fit). The random-error circle alone is not enough: at a
+coherence near 1 it shrinks to 1-2 % of |H|, below the estimate's bias (Welch's resolution
+and leakage, a stick sampled from a faster loop than the log's, feedback through the pilot),
+and a correct model would fail. The check passes when the share is at least MIN_SHARE (with a
+correct model about 95 % are expected; adjacent Welch bins are correlated, so short records
+scatter more). With fewer than MIN_POINTS coherent frequencies it is inconclusive.
 
 Loop figures: the -3 dB bandwidth of |W|/|k| (closed form for the second-order link), the
 phase at that crossover (delay included) and the delay's share of it, w delay, all in rad/s,
@@ -28,7 +33,8 @@ from mavid.frequency.welch import FrequencyResponse, unwrap_from_low
 from mavid.model import SecondOrder, state_matrices
 
 MIN_SHARE = 0.7
-MIN_POINTS = 8
+MIN_POINTS = 10
+TOLERANCE = 0.12
 
 
 def model_response(model: SecondOrder, f: np.ndarray, dt: float | None = None) -> np.ndarray:
@@ -89,14 +95,15 @@ def check_model(model: SecondOrder, fr: FrequencyResponse, *, sampled: bool = Tr
         return ModelCheck(None, n, None, band, None, None, min_share,
                           f"inconclusive: {n} coherent frequencies (< {MIN_POINTS})")
     W = model_response(model, fr.f, fr.dt if sampled else None)
-    inside = np.abs(W - fr.H) <= fr.radius
+    inside = np.abs(W - fr.H) <= np.maximum(fr.radius, TOLERANCE * np.abs(fr.H))
     share = float(inside[mask].mean())
     with np.errstate(divide="ignore"):
         gerr = 20 * np.log10(np.abs(W[mask]) / np.abs(fr.H[mask]))
     perr = np.degrees(np.angle(W[mask] / fr.H[mask]))
     passed = share >= min_share
     reason = (f"{100 * share:.0f} % of {n} coherent frequencies "
-              f"({band[0]:.2g}-{band[1]:.2g} Hz) inside the 95 % bounds")
+              f"({band[0]:.2g}-{band[1]:.2g} Hz) inside the 95 % bounds "
+              f"(at least {100 * TOLERANCE:.0f} % of |H|)")
     if not passed:
         reason += f" (< {100 * min_share:.0f} % needed)"
     return ModelCheck(share, n, passed, band, float(gerr[np.argmax(np.abs(gerr))]),
