@@ -22,6 +22,7 @@ COMMANDS = {
     "batch": "mavid.commands.batch",
     "fleet-report": "mavid.commands.fleet_report",
     "compare": "mavid.commands.compare",
+    "frequency": "mavid.commands.frequency",
 }
 
 

@@ -43,8 +43,8 @@ CAVEATS = [
     "or thrust curve shows up as 'inertia' too",
     "a hanging payload changes the inertia through its arm as well as its mass; the angular "
     "and mass ratios need not agree",
-    "raise acceleration limits no higher than the bare vehicle's AUTOTUNE values; motor "
-    "headroom sets the real limit",
+    "raise acceleration limits (x 1/r > 1) no higher than the bare vehicle's AUTOTUNE "
+    "values; motor headroom sets the real limit",
     "hover thrust scales with mass only for a linear thrust curve (ArduPilot MOT_THST_EXPO, "
     "PX4 THR_MDL_FAC); prefer the autopilot's own hover-thrust learning",
 ]
@@ -156,15 +156,14 @@ def retune(shifts: list[dict], firmware: str, params: dict | None = None) -> Ret
             out.skipped.append(why)
             continue
         r, (lo, hi) = _ratio(s)
-        text = f"{ch} inertia after/before (T2/T1)^2 = {r:.3f}"
+        text = f"{ch}: inertia after/before r = (T2/T1)^2 = {r:.3f};"
+        gains = text + " rate gains x r"
         if firmware == "px4":
-            names = [(px4_k, r, (lo, hi), text + ": rate-loop torque per rate error")]
+            names = [(px4_k, r, (lo, hi), gains)]
         else:
-            names = [(f"ATC_RAT_{ap_axis}_{g}", r, (lo, hi),
-                      text + ": rate-loop torque per rate error") for g in ("P", "I", "D", "FF")]
+            names = [(f"ATC_RAT_{ap_axis}_{g}", r, (lo, hi), gains) for g in ("P", "I", "D", "FF")]
             names.append((f"ATC_ACCEL_{acc_axis}_MAX", 1.0 / r, (1.0 / hi, 1.0 / lo),
-                          text + ": the same torque accelerates 1/r as much (cap at the bare "
-                          "vehicle's AUTOTUNE value)"))
+                          text + " accel limit x 1/r"))
         for p, f, ci, why_p in names:
             cur, sug = _scale(params, p, f)
             out.advice.append(Advice(p, f, ci, why_p, cur, sug))
@@ -182,7 +181,7 @@ def _mass_advice(out: Retune, by_name: dict, firmware: str, params: dict) -> Non
             rr = _ratio(s)
             if rr is None:
                 continue
-            m, ci, how = rr[0], rr[1], f"altitude (T2/T1)^2 = {rr[0]:.3f}"
+            m, ci, how = rr[0], rr[1], f"altitude's (T2/T1)^2 = {rr[0]:.3f}"
         else:
             kr = (s.get("physical") or {}).get("k_ratio")
             if not kr or kr <= 0:
@@ -191,11 +190,11 @@ def _mass_advice(out: Retune, by_name: dict, firmware: str, params: dict) -> Non
             # the k interval of each side: ratio's spread by the delta method
             ka, kb = s["pre"], s["post"]
             rel = math.hypot(*(_rel(side) for side in (ka, kb)))
-            ci, how = (m * (1 - 1.96 * rel), m * (1 + 1.96 * rel)), f"{ch} k1/k2 = {m:.3f}"
+            ci, how = (m * (1 - 1.96 * rel), m * (1 + 1.96 * rel)), f"{ch}'s k1/k2 = {m:.3f}"
         p = "MPC_THR_HOVER" if firmware == "px4" else "MOT_THST_HOVER"
         cur, sug = _scale(params, p, m)
-        out.advice.append(Advice(p, m, ci, f"mass after/before from {how}: hover thrust "
-                                 "scales with weight (linear thrust curve)", cur, sug))
+        out.advice.append(Advice(p, m, ci, f"mass after/before = {how}; hover thrust x "
+                                 "mass ratio", cur, sug))
         return
     out.skipped.append("hover thrust: no trustworthy, significant altitude or velocity shift")
 

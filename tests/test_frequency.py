@@ -6,9 +6,9 @@ import math
 
 import numpy as np
 import pytest
-from chirpflight import record_chirp
 
 from mavid.analysis import analyze_log
+from mavid.bench._chirpflight import record_chirp
 from mavid.errors import DataError
 from mavid.frequency import (
     bandwidth,

@@ -70,6 +70,12 @@ def run(args: argparse.Namespace) -> int:
     (out / "report.json").write_text(json.dumps(report.to_dict(), indent=2, allow_nan=False),
                                      encoding="utf-8")
     written = [out / "report.json"]
+    from mavid.frequency.outputs import write_outputs  # responses, before/after, retune
+
+    freq_lines, freq_files = write_outputs(report, out, plots=not args.no_plots)
+    for line in freq_lines:
+        con.print(line, markup=False, highlight=False)
+    written.extend(freq_files)
     if not args.no_plots:
         from mavid.plots import save_analysis_plot
 

@@ -115,11 +115,14 @@ class FrequencyResponse:
 
 
 def unwrap_from_low(H: np.ndarray, mask: np.ndarray) -> np.ndarray:
-    """Phase [rad] unwrapped along f, anchored so the lowest masked point lies in (-pi, pi]."""
-    ph = np.unwrap(np.angle(H))
-    if mask.any():
-        i0 = int(np.argmax(mask))
-        ph = ph - 2 * np.pi * np.round((ph[i0] - np.angle(H[i0])) / (2 * np.pi))
+    """Phase [rad] unwrapped along f over the masked (coherent) points only, the lowest in
+    (-pi, pi]; unmasked points keep their plain angle (noise there says nothing about the
+    branch, and unwrapping through it would carry junk into the coherent band)."""
+    ph = np.angle(H)
+    idx = np.flatnonzero(mask & np.isfinite(H))
+    if idx.size:
+        ph = ph.copy()
+        ph[idx] = np.unwrap(ph[idx])
     return ph
 
 

@@ -1,5 +1,5 @@
-"""SITL flights with a SYSID-style chirp on one stick axis (a stick programme), for the
-frequency-response tests and the issue-16 figures."""
+"""SITL flights with a SYSID-style chirp on one stick axis (a stick programme written to a
+CSV beside the log), for `mavid bench frequency`, the tests and the issue-16 figures."""
 
 from __future__ import annotations
 

@@ -1,0 +1,160 @@
+"""`mavid bench frequency`: are the measured response's 95 % bounds right, and does the model
+check tell a wrong model order from a right one?
+
+1. Coverage: simulated chirp records of a known W (0.1-5 Hz exponential sweep, 90 s at
+   50 Hz, white output noise): the share of coherent frequencies whose 95 % confidence circle
+   holds the true W (the random-error bound alone, no tolerance) -- about 95 % expected.
+2. The check on the same records: the true model, the model identified from the record
+   (second-order plant) and identified from a third-order plant (an extra actuator pole
+   1/(lag s + 1)): the share of records where the check passes.
+3. SITL (--sitl N seeds): the analysis' own check on lockstep flights: chirps on the roll
+   stick with and without an actuator lag, and the bundled step-flown payload-drop flight
+   (pass / fail / inconclusive per identified roll and pitch fit).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+HELP = "frequency response: coverage of the 95 % bounds, model-order check pass/fail rates"
+DT = 0.02
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--trials", type=int, default=40, help="records per case (default 40)")
+    parser.add_argument("--sitl", type=int, default=2, help="SITL seeds per case (0: none)")
+    parser.add_argument("--seed", type=int, default=0, help="first seed (default 0)")
+    parser.add_argument("--json", action="store_true", help="one JSON object on stdout")
+
+
+def _record(rng, model, noise: float, lag: float = 0.0):
+    from scipy import signal
+
+    from mavid.frequency.chirp import chirp
+
+    t = np.arange(0.0, 90.0, DT)
+    u, _ = chirp(t, 0.3, 0.1, 5.0, 85.0, t_fade_in=2.0)
+    ul = u
+    if lag > 0:
+        a = math.exp(-DT / lag)
+        ul = signal.lfilter([1 - a], [1, -a], u)
+    return t, u, model.simulate(ul, DT) + rng.normal(0.0, noise, t.size)
+
+
+def coverage_rows(trials: int, seed: int) -> list[dict]:
+    from mavid.frequency import estimate, model_response
+    from mavid.model import SecondOrder
+
+    true = SecondOrder(0.25, 0.45, 20.0, 0.06)
+    rows = []
+    for noise in (0.05, 0.5, 2.0):
+        rng = np.random.default_rng(seed)
+        cov, band, npts = [], [], []
+        for _ in range(trials):
+            _, u, y = _record(rng, true, noise)
+            fr = estimate(u, y, DT, f_band=(0.1, 5.0))
+            if not fr.coherent.any():
+                continue
+            W = model_response(true, fr.f, DT)
+            cov.append(float((np.abs(W - fr.H) <= fr.radius)[fr.coherent].mean()))
+            band.append(fr.band_hz[1])
+            npts.append(int(fr.coherent.sum()))
+        rows.append({"noise": noise, "records": len(cov), "coverage": float(np.mean(cov)),
+                     "coverage_min": float(np.min(cov)), "band_top_hz": float(np.median(band)),
+                     "coherent_points": float(np.median(npts))})
+    return rows
+
+
+def check_rows(trials: int, seed: int) -> list[dict]:
+    from mavid.errors import MavidError
+    from mavid.frequency import check_model, estimate
+    from mavid.identify import identify
+    from mavid.model import SecondOrder
+
+    true = SecondOrder(0.25, 0.45, 20.0, 0.06)
+    rows = []
+    for lag in (0.0, 0.05, 0.1, 0.15, 0.25):
+        rng = np.random.default_rng(seed + 1000)
+        n = passed_true = passed_fit = trusted = 0
+        for _ in range(trials):
+            t, u, y = _record(rng, true, 0.1, lag)
+            fr = estimate(u, y, DT, f_band=(0.1, 5.0))
+            try:
+                res = identify(t, u, y)
+            except MavidError:
+                continue
+            n += 1
+            passed_true += bool(check_model(true, fr).passed) if lag == 0 else 0
+            c = check_model(res.model, fr)
+            passed_fit += bool(c.passed)
+            trusted += bool(res.trustworthy)
+        rows.append({"lag_s": lag, "records": n,
+                     "true_model_passes": passed_true / n if lag == 0 and n else None,
+                     "fit_passes": passed_fit / n if n else None,
+                     "fit_trustworthy_without_check": trusted / n if n else None})
+    return rows
+
+
+def sitl_rows(seeds: int, seed: int) -> list[dict]:
+    import sitl
+    from mavid.analysis import analyze_log
+    from mavid.bench._chirpflight import record_chirp
+
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = Path(tmp)
+        cases = [("chirp, 2nd order", {"lag": 0.0}, ["roll"]),
+                 ("chirp, +0.1 s lag", {"lag": 0.1}, ["roll"]),
+                 ("steps, payload-drop", None, ["roll", "pitch"])]
+        for name, kw, chans in cases:
+            out = {"pass": 0, "fail": 0, "inconclusive": 0}
+            for s in range(seed, seed + seeds):
+                if kw is None:
+                    path = tmp / f"steps{s}.tlog"
+                    sitl.record("payload-drop", seed=s, path=path)
+                else:
+                    path, _ = record_chirp(tmp, f"c{s}_{kw['lag']}", seed=s, **kw)
+                rep = analyze_log(path, channels=chans, drop=False)
+                for cr in rep.channels:
+                    v = (cr.frequency or {}).get("check", {}).get("passed")
+                    out[{True: "pass", False: "fail", None: "inconclusive"}[v]] += 1
+            rows.append({"case": name, **out})
+    return rows
+
+
+def run(args: argparse.Namespace) -> int:
+    from mavid.errors import DataError
+
+    if args.trials < 1 or args.sitl < 0:
+        raise DataError("--trials must be >= 1 and --sitl >= 0")
+    doc = {"coverage": coverage_rows(args.trials, args.seed),
+           "check": check_rows(args.trials, args.seed),
+           "sitl": sitl_rows(args.sitl, args.seed) if args.sitl else []}
+    if args.json:
+        print(json.dumps(doc))
+        return 0
+    print("1. 95 % confidence circles vs the true W (chirp 0.1-5 Hz, 90 s, 50 Hz)")
+    print(f"{'noise':>6} {'records':>7} {'coverage':>9} {'min':>6} {'band top':>9} "
+          f"{'points':>7}   expected ~0.95")
+    for r in doc["coverage"]:
+        print(f"{r['noise']:6.2f} {r['records']:7d} {r['coverage']:9.3f} "
+              f"{r['coverage_min']:6.3f} {r['band_top_hz']:7.2f} Hz {r['coherent_points']:7.0f}")
+    print("\n2. model check (noise 0.1): share of records that pass")
+    print(f"{'lag [s]':>8} {'records':>7} {'true W':>7} {'fit':>6} {'trusted w/o check':>18}")
+    for r in doc["check"]:
+        tw = "-" if r["true_model_passes"] is None else f"{r['true_model_passes']:.2f}"
+        print(f"{r['lag_s']:8.2f} {r['records']:7d} {tw:>7} {r['fit_passes']:6.2f} "
+              f"{r['fit_trustworthy_without_check']:18.2f}")
+    print("   (lag 0: should pass; lag > 0: a third-order plant the check should fail)")
+    if doc["sitl"]:
+        print("\n3. SITL flights, the analysis' check per identified fit")
+        print(f"{'case':22s} {'pass':>5} {'fail':>5} {'inconcl.':>9}")
+        for r in doc["sitl"]:
+            print(f"{r['case']:22s} {r['pass']:5d} {r['fail']:5d} {r['inconclusive']:9d}")
+    return 0

@@ -1,0 +1,145 @@
+"""ArduPilot SYSID-mode chirps in a DataFlash log: the injected signal as the input.
+
+SYSID mode (https://ardupilot.org/copter/docs/systemid-mode.html) injects a chirp at the point
+SID_AXIS selects and logs, at its own rate, SIDD (per sample: TimeUS, Time = waveform time [s],
+Targ = the injected waveform sample, F = its instantaneous frequency [Hz], Gx/Gy/Gz = body
+rates [deg/s] from the IMU's delta angles, Ax/Ay/Az = accelerations [m/s^2] from its delta
+velocities) and once per run SIDS (Ax = SID_AXIS, Mag = magnitude [deg, deg/s or 0..1 for
+mixer axes], FSt/FSp = start/stop frequency [Hz], TFin = fade-in [s], TC = time at the start
+frequency [s], TR = sweep time [s], TFout = fade-out [s]); ArduCopter LogStructure/Log.cpp and
+mode_systemid.cpp describe the fields (`@LoggerMessage: SIDD`, `SIDS`).
+
+Per run the input is Targ and the response is what the axis drives: attitude ATT.Roll/Pitch/Yaw
+[deg] for the angle axes (1-6), the body rate Gx/Gy/Gz [deg/s] for the rate and mixer axes
+(7-12), Az [m/s^2] for mixer thrust (13). The position-controller axes (14-19) are listed
+without a response. Both are put on one uniform grid at SIDD's median interval.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from mavid.errors import DataError
+from mavid.frequency.welch import FrequencyResponse, estimate
+
+AXES = {0: "none", 1: "input roll angle", 2: "input pitch angle", 3: "input yaw angle",
+        4: "recovery roll angle", 5: "recovery pitch angle", 6: "recovery yaw angle",
+        7: "rate roll", 8: "rate pitch", 9: "rate yaw", 10: "mixer roll", 11: "mixer pitch",
+        12: "mixer yaw", 13: "mixer thrust", 14: "measured lateral position",
+        15: "measured longitudinal position", 16: "measured lateral velocity",
+        17: "measured longitudinal velocity", 18: "input lateral velocity",
+        19: "input longitudinal velocity"}
+# axis -> (table, field, unit of the response, unit of Targ)
+RESPONSE = {1: ("ATT", "Roll", "deg", "deg"), 2: ("ATT", "Pitch", "deg", "deg"),
+            3: ("ATT", "Yaw", "deg", "deg"), 4: ("ATT", "Roll", "deg", "deg"),
+            5: ("ATT", "Pitch", "deg", "deg"), 6: ("ATT", "Yaw", "deg", "deg"),
+            7: ("SIDD", "Gx", "deg/s", "deg/s"), 8: ("SIDD", "Gy", "deg/s", "deg/s"),
+            9: ("SIDD", "Gz", "deg/s", "deg/s"), 10: ("SIDD", "Gx", "deg/s", "0..1"),
+            11: ("SIDD", "Gy", "deg/s", "0..1"), 12: ("SIDD", "Gz", "deg/s", "0..1"),
+            13: ("SIDD", "Az", "m/s^2", "0..1")}
+GAP_S = 0.5  # a longer pause in SIDD starts a new run
+MIN_RUN_S = 5.0
+
+
+@dataclass
+class SysidRun:
+    """One chirp: t [s, log clock], u = Targ, y = the axis' response, on a uniform grid dt."""
+
+    axis: int
+    settings: dict
+    t: np.ndarray
+    u: np.ndarray
+    y: np.ndarray | None
+    dt: float
+    response: str
+    u_unit: str
+    y_unit: str
+    notes: list[str] = field(default_factory=list)
+
+    @property
+    def name(self) -> str:
+        return AXES.get(self.axis, f"axis {self.axis}")
+
+    @property
+    def band(self) -> tuple[float, float] | None:
+        a, b = self.settings.get("FSt"), self.settings.get("FSp")
+        return (float(a), float(b)) if a and b and 0 < a < b else None
+
+    def to_dict(self) -> dict:
+        return {"axis": self.axis, "axis_name": self.name, "settings": self.settings,
+                "t_start": float(self.t[0]), "t_end": float(self.t[-1]), "dt": self.dt,
+                "input": "SIDD.Targ", "response": self.response,
+                "units": {"u": self.u_unit, "y": self.y_unit, "t": "s"},
+                "notes": list(self.notes)}
+
+
+def _settings(sids, t0: float) -> tuple[int, dict]:
+    """Axis and settings of the last SIDS record at or before t0 (else the first one)."""
+    if sids is None or not len(sids):
+        return 0, {}
+    i = int(np.searchsorted(sids.t_log, t0 + 1e-6, side="right")) - 1
+    i = max(i, 0)
+    keys = [k for k in ("Mag", "FSt", "FSp", "TFin", "TC", "TR", "TFout") if k in sids.fields]
+    axis = int(sids["Ax"][i]) if "Ax" in sids.fields else 0
+    return axis, {k: float(sids[k][i]) for k in keys}
+
+
+def sysid_runs(log) -> list[SysidRun]:
+    """Every chirp run in a DataFlash FlightLog (empty when the log has no SIDD records)."""
+    sidd = log.messages.get("SIDD")
+    if sidd is None or len(sidd) < 2:
+        return []
+    for need in ("Targ", "Time"):
+        if need not in sidd.fields:
+            raise DataError(f"{log.path}: SIDD records without the {need} field")
+    t = sidd.t_log
+    wt = sidd["Time"].astype(float)
+    # a new run: a pause in the records or the waveform clock starting again
+    brk = np.flatnonzero((np.diff(t) > GAP_S) | (np.diff(wt) < -0.5)) + 1
+    runs = []
+    for sl in np.split(np.arange(t.size), brk):
+        if sl.size < 2 or t[sl[-1]] - t[sl[0]] < MIN_RUN_S:
+            continue
+        runs.append(_run(log, sidd, sl))
+    return runs
+
+
+def _run(log, sidd, sl: np.ndarray) -> SysidRun:
+    t = sidd.t_log[sl]
+    axis, settings = _settings(log.messages.get("SIDS"), float(t[0]))
+    dt = float(np.median(np.diff(t)))
+    grid = t[0] + np.arange(int((t[-1] - t[0]) / dt) + 1) * dt
+    u = np.interp(grid, t, sidd["Targ"][sl].astype(float))
+    spec = RESPONSE.get(axis)
+    notes = []
+    y, resp, yu, uu = None, "", "", spec[3] if spec else ""
+    if spec is None:
+        notes.append(f"SID_AXIS {axis} ({AXES.get(axis, '?')}): no response mapped")
+    else:
+        tab, fld, yu, uu = spec
+        src = log.messages.get(tab)
+        if src is None or fld not in src.fields:
+            notes.append(f"no {tab}.{fld} records for the response")
+        else:
+            v = src[fld].astype(float)
+            if fld == "Yaw":
+                v = np.degrees(np.unwrap(np.radians(v)))
+            y = np.interp(grid, src.t_log, v)
+            resp = f"{tab}.{fld}"
+            if tab != "SIDD":
+                nt = np.count_nonzero((src.t_log >= t[0]) & (src.t_log <= t[-1]))
+                if nt < 0.5 * grid.size:
+                    notes.append(f"{tab} logged at {nt} samples for {grid.size} SIDD samples: "
+                                 "the response is interpolated")
+    return SysidRun(axis, settings, grid, u, y, dt, resp, uu, yu, notes)
+
+
+def run_response(run: SysidRun) -> FrequencyResponse:
+    """Welch estimate of the run's response to the injected chirp over the chirp's band."""
+    if run.y is None:
+        raise DataError(f"SYSID run at {run.t[0]:.1f} s ({run.name}): no response "
+                        f"({'; '.join(run.notes)})")
+    return estimate(run.u, run.y, run.dt, f_band=run.band, input_name="SIDD.Targ",
+                    output_name=run.response, u_unit=run.u_unit, y_unit=run.y_unit)

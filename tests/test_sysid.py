@@ -1,0 +1,86 @@
+"""ArduPilot SYSID chirps (SIDD/SIDS) from a DataFlash log: runs, input, response, check."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from test_logs_dataflash import fmt_record, record
+
+from mavid.cli import main
+from mavid.frequency.chirp import chirp
+from mavid.frequency.sysid import run_response, sysid_runs
+from mavid.logs import load
+from mavid.model import SecondOrder
+
+TRUE = SecondOrder(0.12, 0.6, 1.0, 0.02)  # closed-loop roll angle per roll target [deg/deg]
+SETTINGS = {"Mag": 5.0, "FSt": 0.2, "FSp": 6.0, "TFin": 2.0, "TC": 2.0, "TR": 40.0,
+            "TFout": 1.0}
+
+
+def sysid_bin(path, lag: float = 0.0, seed: int = 0):
+    """SIDS + 100 Hz SIDD/ATT records of one 'input roll angle' chirp (SID_AXIS 1)."""
+    rng = np.random.default_rng(seed)
+    dt = 0.01
+    s = SETTINGS
+    t = np.arange(0.0, s["TC"] + s["TR"] + 1.0, dt)
+    targ, f = chirp(t, s["Mag"], s["FSt"], s["FSp"], s["TR"], s["TFin"], s["TFout"], s["TC"])
+    u = targ
+    if lag:
+        a = np.exp(-dt / lag)
+        from scipy import signal
+
+        u = signal.lfilter([1 - a], [1, -a], targ)
+    roll = TRUE.simulate(u, dt) + rng.normal(0, 0.05, t.size)
+    data = bytearray(fmt_record(0x80, "FMT", "BBnNZ", "Type,Length,Name,Format,Columns"))
+    data += fmt_record(20, "SIDS", "QBfffffff", "TimeUS,Ax,Mag,FSt,FSp,TFin,TC,TR,TFout")
+    data += fmt_record(21, "SIDD", "Qfffffffff", "TimeUS,Time,Targ,F,Gx,Gy,Gz,Ax,Ay,Az")
+    data += fmt_record(22, "ATT", "QffffffffB",
+                       "TimeUS,DesRoll,Roll,DesPitch,Pitch,DesYaw,Yaw,ErrRP,ErrYaw,AEKF")
+    t0 = 30_000_000
+    data += record(20, "QBfffffff", t0 - 1000, 1, *(s[k] for k in
+                                                  ("Mag", "FSt", "FSp", "TFin", "TC", "TR",
+                                                   "TFout")))
+    gx = np.gradient(roll, dt)
+    for i in range(t.size):
+        us = t0 + int(round(t[i] * 1e6))
+        data += record(21, "Qfffffffff", us, t[i], targ[i], f[i], gx[i], 0, 0, 0, 0, -9.8)
+        data += record(22, "QffffffffB", us + 100, targ[i], roll[i], 0, 0, 0, 0, 0, 0, 3)
+    path.write_bytes(bytes(data))
+    return path
+
+
+def test_sysid_run_input_and_response(tmp_path):
+    log = load(sysid_bin(tmp_path / "sid.bin"))
+    runs = sysid_runs(log)
+    assert len(runs) == 1
+    r = runs[0]
+    assert r.axis == 1 and r.name == "input roll angle"
+    assert r.response == "ATT.Roll" and r.u_unit == "deg"
+    assert r.band == pytest.approx((0.2, 6.0))
+    assert abs(r.dt - 0.01) < 1e-6
+    fr = run_response(r)
+    from mavid.frequency import check_model, model_response
+
+    W = model_response(TRUE, fr.f, fr.dt)
+    inside = np.abs(W - fr.H) <= fr.radius
+    assert inside[fr.coherent].mean() >= 0.8
+    assert fr.band_hz[1] > 3.0
+    assert check_model(TRUE, fr).passed
+
+
+def test_frequency_cli_on_sysid_log(tmp_path, capsys):
+    good = sysid_bin(tmp_path / "good.bin")
+    bad = sysid_bin(tmp_path / "bad.bin", lag=0.08)
+    png = tmp_path / "f.png"
+    assert main(["frequency", str(good), "--json", "--plot", str(png)]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    it = [i for i in doc["items"] if i.get("axis") == 1][0]
+    assert it["check"]["passed"] is True and it["fit"]["trustworthy"]
+    assert abs(it["fit"]["T"] - TRUE.T) < 0.01
+    assert png.stat().st_size > 10_000
+    assert main(["frequency", str(bad), "--json"]) == 0
+    it = [i for i in json.loads(capsys.readouterr().out)["items"] if i.get("axis") == 1][0]
+    assert it["check"]["passed"] is False
+    assert not it["fit"]["trustworthy"]
