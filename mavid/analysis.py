@@ -53,6 +53,8 @@ class ChannelResult:
     n_agree: int = 0
     warnings: list[str] = field(default_factory=list)
     segment: object = None  # mavid.modes.gate.SegmentInfo of the reported segment
+    frequency: dict | None = None  # mavid.frequency.channel: measured response vs the model
+    response: object = field(default=None, repr=False)  # its FrequencyResponse (plots)
 
     def _modes(self) -> dict:
         """mode / expected_k of the reported fit (null when unknown), excluded segments."""
@@ -87,6 +89,8 @@ class ChannelResult:
         d["segments"] = {"found": self.n_segments, "identified": self.n_identified,
                          "agree": self.n_agree}
         d.update(self._modes())
+        if self.frequency is not None:
+            d["frequency"] = self.frequency
         return d
 
 
@@ -181,7 +185,7 @@ def log_duration(log: FlightLog) -> float:
 def analyze_log(path: str | Path, *, channels: list[str] | None = None, t0: float | None = None,
                 t1: float | None = None, sysid: int | None = None, method: str = "default",
                 progress: bool = False, log: FlightLog | None = None,
-                drop: bool = True) -> AnalysisReport:
+                drop: bool = True, frequency: bool = True) -> AnalysisReport:
     """Load (unless `log` is given), extract channels, identify each, and (drop=True) report
     the payload drop; never raises for a channel that cannot be identified (its
     ChannelResult carries the reason)."""
@@ -197,6 +201,10 @@ def analyze_log(path: str | Path, *, channels: list[str] | None = None, t0: floa
     report = AnalysisReport(str(path), log.format, log_duration(log), log, results, method,
                             {"load": t_load, "channels": t_chan, "identify": t_id})
     add_section(report, "flight", flight_section(log, chans))
+    if frequency:  # the model checked against the measured frequency response (issue 16)
+        from mavid.frequency.channel import attach_frequency
+
+        attach_frequency(report)
     if drop:
         attach_drop(report, chans, method)
     return report
