@@ -76,7 +76,9 @@ def held_mean(ts: np.ndarray, v: np.ndarray, grid: np.ndarray, dt: float) -> np.
         i = np.clip(np.searchsorted(ts, x, side="right") - 1, 0, ts.size - 1)
         return area[i] + v[i] * (x - ts[i])
 
-    return (integral(grid + dt) - integral(grid)) / dt
+    # a mean of the samples lies within their range: clip the integral's rounding (a full
+    # stick stays exactly +-1)
+    return np.clip((integral(grid + dt) - integral(grid)) / dt, v.min(), v.max())
 
 
 def _covered(ts: np.ndarray, grid: np.ndarray) -> np.ndarray:

@@ -30,17 +30,24 @@ class Series:
         return self.t.size > 1 and float(np.nanstd(self.v)) > 1e-3
 
 
-@dataclass(frozen=True)
-class Source:
+class Source(str):
     """Where a channel's stick (u) and response (y) came from, as their Series labels:
-    'MESSAGE.field', '-' in front when negated, notes after a space (' (RC3)', ' -> forward')."""
+    'MESSAGE.field', '-' in front when negated, notes after a space (' (RC3)', ' -> forward').
+
+    Read the fields (.u, .y, .u_message, .y_message), never the text: it is a str only so that
+    JSON and messages print it as 'u: <u>; y: <y>'.
+    """
 
     u: str
     y: str
-    text: str | None = None  # one description instead (a text trial's columns)
 
-    def __str__(self) -> str:
-        return self.text or f"u: {self.u}; y: {self.y}"
+    def __new__(cls, u: str, y: str, text: str | None = None) -> Source:
+        obj = super().__new__(cls, text or f"u: {u}; y: {y}")
+        obj.u, obj.y = u, y
+        return obj
+
+    def __reduce__(self):  # pickles (process pools) as itself
+        return (Source, (self.u, self.y, str(self)))
 
     @staticmethod
     def message_of(label: str) -> str:

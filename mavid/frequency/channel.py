@@ -48,7 +48,7 @@ def channel_check(ch, result, cuts: list[float] = ()) -> tuple[FrequencyResponse
                         f"{MIN_WINDOW_S:g} s of valid data about the segment"}
         return None, None, out
     try:
-        fr = estimate(u, y, ch.dt, input_name=ch.source.split(";")[0].removeprefix("u: "),
+        fr = estimate(u, y, ch.dt, input_name=ch.source.u,
                       output_name=ch.name, u_unit=ch.u_unit, y_unit=ch.y_unit)
     except DataError as exc:
         out["check"] = {"passed": None, "reason": f"inconclusive: {exc}"}

@@ -205,7 +205,7 @@ def gate_all(log: FlightLog, channels: dict, src, origin: float, *,
                   altitude=_series(src.response, "altitude"))
     for ch in built:
         gate_channel(ch, ctx, log.params, sticks, segment_kw=segment_kw)
-        if ctx.timeline.family == "sub" and "MANUAL_CONTROL" in ch.source and ch.name in (
+        if ctx.timeline.family == "sub" and ch.source.u_message == "MANUAL_CONTROL" and ch.name in (
                 "roll", "pitch", "vx", "vy", "roll_rate", "pitch_rate"):
             # ArduSub: MANUAL_CONTROL x/y are the forward/lateral thrust sticks
             ch.segments, ch.segment_info = [], {}
