@@ -113,6 +113,9 @@ def test_dataflash_modes_and_acro_rates_log171(refdata):
     ph = flight_phases(log, grid)
     assert ph.known and "EV" in ph.source
     assert ph.intervals[0][0] == pytest.approx(82.844 + 2.0, abs=0.11)
+    # the ACRO flips end in a crash at 239.2 s (11 g) that no land detector reports
+    assert "impacts" in ph.source and ph.intervals[-1][1] < 239.2 - 1.9
+    assert ph.intervals[-1][1] > 230.0
 
 
 def test_ulog_modes_phases_and_time_origin(refdata):

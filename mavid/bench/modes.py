@@ -5,7 +5,8 @@ the flight mode of the reported segment, k beside the expected_k the log's param
 for that mode, and whether the fit is trustworthy. Two checks over all logs, printed as counts
 (each must be 0): trustworthy fits whose k has the wrong sign or is beyond a factor of 2 of
 expected_k, and fitted segments not wholly inside the airborne time or (where the log has an
-altitude) flown lower than GROUND_M above the ground level (the altitude's 2nd percentile).
+altitude) flown lower than GROUND_M above the ground level (the altitude before the first
+takeoff, else its 2nd percentile).
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ import numpy as np
 from rich.table import Table
 
 from mavid.console import console
+from mavid.numfmt import fit_text
 
 HELP = "flight modes, phases and k plausibility of every channel on real logs"
 GROUND_M = 0.5
@@ -46,7 +48,10 @@ def _segment_checks(rep, name: str) -> tuple[int, int, float | None]:
     alt = chans.get("altitude")
     low = None
     if alt is not None and hasattr(alt, "y") and alt.y.size:
-        ground = float(np.nanpercentile(alt.y, 2))
+        # ground level: the altitude before the first takeoff, else its 2nd percentile
+        first = ctx.phases.intervals[0][0] - ctx.origin if ctx.phases.intervals else -np.inf
+        pre = alt.y[alt.t < first]
+        ground = float(np.median(pre)) if pre.size else float(np.nanpercentile(alt.y, 2))
         lows = [float(np.min(alt.y[(alt.t >= a) & (alt.t <= b)]) - ground) for a, b in segs
                 if np.any((alt.t >= a) & (alt.t <= b))]
         low = min(lows) if lows else None
@@ -54,19 +59,26 @@ def _segment_checks(rep, name: str) -> tuple[int, int, float | None]:
 
 
 def rows_for(path: str) -> tuple[dict, list[dict]]:
+    """The log's flight section and one row per fitted segment of every channel."""
     from mavid.analysis import analyze_log
 
     rep = analyze_log(path)  # with the drop analysis: it keeps the channels (channel_data)
     d = rep.to_dict()
     head = {"log": Path(path).name, "flight": d.get("flight")}
     out = []
-    for c in d["channels"]:
-        n, outside, low = _segment_checks(rep, c["name"])
-        row = {"log": head["log"], "channel": c["name"], "mode": c.get("mode"),
-               "k": c.get("k"), "expected_k": c.get("expected_k"),
-               "trustworthy": c.get("trustworthy"), "error": c.get("error"),
-               "segments": n, "outside_airborne": outside, "min_height": low}
-        out.append(row)
+    for res in rep.channels:
+        n, outside, low = _segment_checks(rep, res.name)
+        info_of = getattr(res.channel, "segment_info", {}) if res.channel is not None else {}
+        for seg, r in res.segment_results:
+            if isinstance(r, str):
+                continue
+            info = info_of.get(seg)
+            out.append({"log": head["log"], "channel": res.name, "window": list(seg),
+                        "mode": getattr(info, "mode", None), "k": r.k,
+                        "expected_k": getattr(info, "expected_k", None),
+                        "fit_percent": r.fit_percent, "trustworthy": r.trustworthy,
+                        "reported": r is res.result, "outside_airborne": outside,
+                        "min_height": low})
     return head, out
 
 
@@ -95,26 +107,25 @@ def run(args: argparse.Namespace) -> int:
         con.print(f"[bold]{h['log']}[/bold]")
         for line in flight_lines({"flight": h["flight"]}):
             con.print(f"  {line}")
-    t = Table(title="channels with a fit: k beside what the log's parameters predict")
-    for c in ("log", "channel", "mode", "k", "expected k", "k/exp", "status", "segs",
-              "off-air", "min h [m]"):
+    t = Table(title="every fitted segment: k beside what the log's parameters predict for its "
+                    "mode (* = the channel's reported fit)")
+    for c in ("log", "channel", "window [s]", "mode", "k", "exp. k", "k/exp", "fit %",
+              "status"):
         t.add_column(c)
     for r in rows:
-        if r["k"] is None:
-            continue
         e = r["expected_k"]
-        t.add_row(r["log"][:28], r["channel"], r["mode"] or "-", f"{r['k']:.3g}",
-                  "-" if e is None else f"{e:.3g}",
-                  "-" if e is None else f"{r['k'] / e:.2f}",
-                  "ok" if r["trustworthy"] else "untrustworthy", str(r["segments"]),
-                  str(r["outside_airborne"]),
-                  "-" if r["min_height"] is None else f"{r['min_height']:.1f}")
+        t.add_row(r["log"][:24], r["channel"] + ("*" if r["reported"] else ""),
+                  f"{r['window'][0]:.0f}-{r['window'][1]:.0f}", r["mode"] or "-",
+                  f"{r['k']:.3g}", "-" if e is None else f"{e:.3g}",
+                  "-" if e is None else f"{r['k'] / e:.2f}", fit_text(r["fit_percent"]),
+                  "ok" if r["trustworthy"] else "untrustworthy")
     con.print(t)
     bad = [r for r in rows if _bad_gain(r)]
-    off = sum(r["outside_airborne"] for r in rows)
-    low = [r for r in rows if r["min_height"] is not None and r["min_height"] < GROUND_M
-           and r["segments"]]
-    con.print(f"trustworthy fits with a negative k or k beyond 2x expected_k: {len(bad)}; "
-              f"fitted segments outside the airborne time: {off}; channels with a fitted "
-              f"segment lower than {GROUND_M:g} m above ground: {len(low)}")
+    chans = {(r["log"], r["channel"]): r for r in rows}
+    off = sum(r["outside_airborne"] for r in chans.values())
+    low = [r for r in chans.values() if r["min_height"] is not None
+           and r["min_height"] < GROUND_M]
+    con.print(f"trustworthy segment fits with a negative k or k beyond 2x expected_k: "
+              f"{len(bad)}; fitted segments outside the airborne time: {off}; channels with a "
+              f"fitted segment lower than {GROUND_M:g} m above ground: {len(low)}")
     return 0

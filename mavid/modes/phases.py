@@ -6,9 +6,14 @@ vehicle_land_detected (not landed, not maybe_landed, no ground contact), ArduPil
 events (NOT_LANDED 28 -> airborne; LAND_COMPLETE 18, LAND_COMPLETE_MAYBE 17, DISARMED 11 ->
 on the ground; AP_Logger LogEvent ids), PX4 sdlog2 STAT.Landed. Without one: on the ground where
 the throttle stick is at its minimum (u <= THROTTLE_MIN) and the altitude is within GROUND_ALT_M
-of the ground level (its 2nd percentile). Disarmed time is never airborne; TRANSIENT_S after each
-takeoff and before each landing are cut (spool-up, ground effect, touch-down). The arming and
-disarming gestures (throttle down, yaw full right or left) happen on the ground and so drop out.
+of the ground level (its 2nd percentile). An impact (accelerometer magnitude above IMPACT_G:
+DataFlash IMU, ULog sensor_combined, tlog SCALED_IMU/HIGHRES_IMU) ends the airborne stretch it
+falls in, whatever the land detector says (a crash in ACRO never trips it: log171 hits the
+ground at 239 s at 11 g and lies there until the log ends). Disarmed time is never airborne;
+TRANSIENT_S after each takeoff and before each landing are cut (spool-up, ground effect,
+touch-down). The arming and disarming gestures (throttle down, yaw full right or left) happen on
+the ground and so drop out. After a takeoff inside the log, the vehicle counts as airborne only
+GROUND_ALT_M above the level it took off from (where the log says its altitude).
 Times are on the log clock [s].
 """
 
@@ -22,6 +27,8 @@ import numpy as np
 from mavid.logs.flightlog import FlightLog
 
 TRANSIENT_S = 2.0
+IMPACT_G = 4.0  # an accelerometer magnitude above this [g] is an impact (crash, hard landing)
+G = 9.80665
 THROTTLE_MIN = -0.9
 GROUND_ALT_M = 1.0
 MAV_LANDED_STATE_IN_AIR = 2
@@ -102,6 +109,27 @@ def _dataflash(log: FlightLog):
     return t, air, "EV NOT_LANDED/LAND_COMPLETE/DISARMED"
 
 
+def impacts(log: FlightLog) -> np.ndarray:
+    """Times [s, log clock] where the accelerometer magnitude exceeds IMPACT_G."""
+    fmt = log.format
+    cands = {"bin": [("IMU", ("AccX", "AccY", "AccZ"), 1.0)],
+             "ulg": [("sensor_combined", tuple(f"accelerometer_m_s2[{i}]" for i in range(3)),
+                      1.0)],
+             "tlog": [("HIGHRES_IMU", ("xacc", "yacc", "zacc"), 1.0),
+                      ("SCALED_IMU", ("xacc", "yacc", "zacc"), G / 1000.0)]}.get(fmt, [])
+    for name, fields, scale in cands:
+        tab = log.messages.get(name)
+        if tab is None or not all(f in tab.fields for f in fields) or not len(tab):
+            continue
+        if fmt == "bin" and "I" in tab.fields and tab["I"].ndim == 1:
+            tab = tab.select(tab["I"] == tab["I"].min())
+        if tab.srcsys is not None and log.sysid is not None:
+            tab = tab.select(tab.srcsys == log.sysid)
+        a = np.sqrt(sum(np.asarray(tab[f], dtype=float) ** 2 for f in fields)) * scale
+        return tab.t_log[a > IMPACT_G * G]
+    return np.zeros(0)
+
+
 def _held(t: np.ndarray, v: np.ndarray, at: np.ndarray) -> np.ndarray:
     """Zero-order hold of a step series (t, v) at times `at` (before the first: v[0])."""
     i = np.clip(np.searchsorted(t, at, side="right") - 1, 0, t.size - 1)
@@ -151,6 +179,20 @@ def flight_phases(log: FlightLog, grid: np.ndarray, *, armed: tuple | None = Non
     if armed is not None and len(armed[0]):
         airborne &= _held(np.asarray(armed[0]), np.asarray(armed[1]) > 0.5, grid)
         source += "; armed"
+    if (not submerged and altitude is not None and len(altitude[0]) > 1 and not airborne[0]
+            and airborne.any()):
+        # a takeoff inside the log: airborne only GROUND_ALT_M above the level it left from
+        alt = np.interp(grid, altitude[0], altitude[1])
+        ground = float(np.median(alt[:int(np.argmax(airborne))]))
+        airborne &= alt - ground >= GROUND_ALT_M
+        source += f"; {GROUND_ALT_M:g} m above the takeoff level"
+    hits = impacts(log) if not submerged else np.zeros(0)
+    if hits.size:
+        for a, b in _intervals(grid, airborne):
+            inside = hits[(hits >= a) & (hits <= b)]
+            if inside.size:  # the stretch ends at its first impact
+                airborne &= ~((grid >= inside[0]) & (grid <= b))
+        source += f"; ends at impacts > {IMPACT_G:g} g"
     spans = []
     for a, b in _intervals(grid, airborne):
         lo = a + (transient if a > grid[0] else 0.0)  # a takeoff inside the log
