@@ -145,7 +145,9 @@ def test_phases_fallback_excludes_ground_and_gestures():
     ph = flight_phases(log, t, throttle=(t, thr), altitude=(t, alt), armed=(t, t > 5))
     assert ph.known and len(ph.intervals) == 1
     a, b = ph.intervals[0]
-    assert a == pytest.approx(10.1 + 2.0) and b == pytest.approx(49.9 - 2.0)
+    # airborne where the throttle is up and the vehicle 1 m above the takeoff level, less the
+    # 2 s takeoff/landing transients
+    assert a == pytest.approx(12.1 + 2.0) and b == pytest.approx(47.9 - 2.0)
     assert not ph.mask(np.array([8.0]))[0] and ph.mask(np.array([30.0]))[0]
     none = flight_phases(log, t)
     assert not none.known and none.mask(t).all()
