@@ -76,3 +76,28 @@ def test_firmware_of_params():
         messages: dict = {}
 
     assert firmware_of(L()) == "px4"
+
+
+def test_detected_drop_before_after_and_retune_files(tmp_path):
+    """A silent drop (detected, no event): both sides' responses, retune.json whose roll factor
+    brackets the simulator's inertia ratio, the figures."""
+    from mavid.analysis import analyze_log
+    from mavid.frequency.outputs import write_outputs
+
+    tlog = tmp_path / "silent.tlog"
+    truth = sitl.record("silent-drop", seed=0, path=tlog)
+    rep = analyze_log(tlog)
+    assert rep.drop_analysis is not None and rep.drop_analysis.source == "detected"
+    lines, files = write_outputs(rep, tmp_path)
+    names = {f.name for f in files}
+    assert {"frequency.json", "frequency.png", "retune.json", "drop_frequency.png"} <= names
+    doc = json.loads((tmp_path / "retune.json").read_text())
+    adv = {a["param"]: a for a in doc["retune"]["advice"]}
+    ch = truth["channels"]["roll"]
+    true_r = (ch["after"]["T"] / ch["before"]["T"]) ** 2
+    lo, hi = adv["ATC_RAT_RLL_P"]["factor_ci"]
+    assert lo - 0.02 <= true_r <= hi + 0.02
+    assert adv["ATC_ACCEL_R_MAX"]["factor"] == pytest.approx(1 / adv["ATC_RAT_RLL_P"]["factor"])
+    roll = [c for c in doc["channels"] if c["name"] == "roll"][0]
+    assert roll["response_a"]["n_coherent"] > 5 and roll["response_b"]["n_coherent"] > 5
+    assert any("ATC_RAT_RLL_P" in ln for ln in lines)

@@ -13,6 +13,12 @@ Per run the input is Targ and the response is what the axis drives: attitude ATT
 [deg] for the angle axes (1-6), the body rate Gx/Gy/Gz [deg/s] for the rate and mixer axes
 (7-12), Az [m/s^2] for mixer thrust (13). The position-controller axes (14-19) are listed
 without a response. Both are put on one uniform grid at SIDD's median interval.
+
+What the response means: for the angle and rate axes it is the closed loop's response to its
+target (the chirp is added to the target). For the mixer axes (10-13) the chirp is added to the
+rate controller's output, so Targ -> Gx is the plant seen through the closing loop, not the bare
+plant (whose input is RATE.ROut + SIDD.Targ; a bare-plant estimate would take the chirp as an
+instrument, P_Targ,y / P_Targ,u -- not done here).
 """
 
 from __future__ import annotations
