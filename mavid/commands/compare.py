@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import textwrap
 from pathlib import Path
 
 HELP = "compare two logs: parameter shifts, both frequency responses, retune advice"
@@ -52,10 +53,13 @@ def table_lines(pairs) -> list[str]:
                    f"{_ci(d['b'], d['b_ci'], '.3f'):>26s} {1000 * d['change']:+5.0f} ms"
                    f"{' *' if d['significant'] else ''}")
         phys = s.get("physical") or {}
-        if phys.get("reading"):
-            out.append("  " + phys["reading"])
         if not s.get("trustworthy", False):
             out.append("  (a fit on either side is not trustworthy: no claim from it)")
+        elif not s.get("significant"):
+            out.append("  no significant change of T or zeta")
+        elif phys.get("reading"):
+            out.extend(textwrap.wrap(phys["reading"], 78, initial_indent="  ",
+                                     subsequent_indent="  "))
     return out
 
 
@@ -94,7 +98,9 @@ def run(args: argparse.Namespace) -> int:
     for line in advice.lines():
         con.print("  " + line, markup=False, highlight=False)
     for c in advice.caveats:
-        con.print("  caveat: " + c, markup=False, highlight=False)
+        for line in textwrap.wrap("caveat: " + c, 78, initial_indent="  ",
+                                  subsequent_indent="    "):
+            con.print(line, markup=False, highlight=False)
     if args.plot:
         con.print(f"written: {args.plot}")
     return 0

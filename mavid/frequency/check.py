@@ -117,19 +117,13 @@ def bandwidth(model: SecondOrder) -> float:
 
 
 def loop_figures(model: SecondOrder) -> dict:
-    """Bandwidth, phase at the -3 dB crossover and the delay's lag there, with units."""
+    """Bandwidth, phase at the -3 dB crossover and the delay's lag there, with units. The phase
+    is that of |k| W/k (a negative gain's extra 180 deg is the sign convention, not lag)."""
     wb = bandwidth(model)
-    W = model_response(model, np.array([wb / (2 * np.pi)]))[0]
     lag = math.degrees(wb * model.delay)
-    phase_nodelay = math.degrees(math.atan2(-2 * model.T * model.zeta * wb,
-                                            1 - (model.T * wb) ** 2))
-    if phase_nodelay > 0:
-        phase_nodelay -= 360.0
-    phase = phase_nodelay - lag
-    # sign of k: a negative gain adds 180 deg; the figures describe the shape, as |W|/|k|
-    del W
+    shape = math.degrees(math.atan2(-2 * model.T * model.zeta * wb, 1 - (model.T * wb) ** 2))
     return {"bandwidth_rad_s": wb, "bandwidth_hz": wb / (2 * np.pi),
-            "phase_at_bandwidth_deg": phase, "delay_phase_lag_deg": lag,
+            "phase_at_bandwidth_deg": shape - lag, "delay_phase_lag_deg": lag,
             "delay_s": model.delay,
             "units": {"bandwidth": "rad/s and Hz", "phase": "deg", "delay": "s"}}
 
