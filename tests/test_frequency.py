@@ -124,3 +124,21 @@ def test_sitl_chirp_flights_check_and_trust(tmp_path):
     assert any("frequency check failed" in w for w in rb.result.warnings)
     d = rb.to_dict()["frequency"]
     assert d["model"]["bandwidth_hz"] > 0 and d["check"]["share_within_bounds"] < 0.7
+
+
+def test_confidence_circle_matches_random_error_formula():
+    """Many averages: the F-based circle is the 95 % circle of eps |H| per axis (2.45 eps);
+    few averages: wider (the F quantile grows)."""
+    from mavid.frequency.welch import confidence_radius, equivalent_averages
+
+    g2 = np.array([0.5, 0.9, 0.99])
+    n = 5000.0
+    eps = np.sqrt(1 - g2) / np.sqrt(g2 * 2 * n)
+    r = confidence_radius(np.ones(3), g2, n)
+    assert np.allclose(r / eps, math.sqrt(-2 * math.log(0.05)), rtol=2e-3)
+    r_few = confidence_radius(np.ones(3), g2, 4.0)
+    eps4 = np.sqrt(1 - g2) / np.sqrt(g2 * 8)
+    assert np.all(r_few / eps4 > 2.45 * 1.2)
+    # 50 % overlapped Hann segments count as fewer independent ones (Welch 1967)
+    k = 1 + (10_000 - 1000) // 500
+    assert 0.6 * k < equivalent_averages(10_000, 1000, 500) < k

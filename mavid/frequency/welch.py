@@ -5,12 +5,13 @@ scipy.signal.csd/welch with a Hann window and 50 % overlap, linear detrend per s
 segment length is chosen from the excitation (`choose_nperseg`): long enough to resolve the
 lowest excited frequency with a few bins, short enough for at least MIN_AVERAGES averages.
 
-Confidence bounds (Bendat & Piersol, *Random Data*, 4th ed., sec. 9.2.4-9.2.5): with
-magnitude-squared coherence g2 and n_d independent averages, the normalised random error of the
-gain estimate is eps = sqrt(1 - g2) / (sqrt(g2) sqrt(2 n_d)) and the phase standard deviation is
-about eps rad. The joint (1 - alpha) region for the complex H is a circle about H_hat of radius
-r = |H_hat| sqrt(F(2, 2 n_d - 2; 1 - alpha) (1 - g2) / ((n_d - 1) g2)) (Goodman's F form of the
-same result; it tends to 1.96-sigma-per-axis bounds of that eps for many averages). The gain
+Confidence bounds (Bendat & Piersol, *Random Data*, 4th ed., ch. 9, frequency response
+function estimates): with magnitude-squared coherence g2 and n_d independent averages, the
+normalised random error of the gain estimate is eps = sqrt(1 - g2) / (sqrt(g2) sqrt(2 n_d)) and
+the phase standard deviation is about eps rad. The joint (1 - alpha) region for the complex H is
+a circle about H_hat of radius r = |H_hat| sqrt(F(2, 2 n_d - 2; 1 - alpha) (1 - g2) /
+((n_d - 1) g2)) (Goodman's F form of the same result: for many averages it is the 95 % circle
+of an error with standard deviation eps |H| per axis, radius 2.45 eps |H|). The gain
 bounds are |H_hat| -+ r and the phase bounds -+ asin(r / |H_hat|). n_d counts overlapping
 segments as fewer independent ones (Welch 1967: the window's overlap correlation).
 
@@ -75,6 +76,14 @@ class FrequencyResponse:
         return self.mag + self.radius
 
     @property
+    def random_error(self) -> np.ndarray:
+        """Normalised random error of the gain, sqrt(1 - g2) / (|g| sqrt(2 n_d)) [-] (also the
+        phase's standard deviation in rad; Bendat & Piersol, ch. 9)."""
+        with np.errstate(divide="ignore", invalid="ignore"):
+            e = np.sqrt(1.0 - self.coherence) / np.sqrt(self.coherence * 2.0 * self.n_avg)
+        return np.where(self.coherence > 0, e, np.inf)
+
+    @property
     def phase_deg(self) -> np.ndarray:
         return np.degrees(unwrap_from_low(self.H, self.coherent))
 
@@ -109,6 +118,7 @@ class FrequencyResponse:
             "phase": self.phase_deg.tolist(),
             "phase_halfwidth": self.phase_halfwidth_deg.tolist(),
             "coherence": self.coherence.tolist(),
+            "gain_random_error": self.random_error.tolist(),
             "excited": self.excited.tolist(), "coherent": self.coherent.tolist(),
             "notes": list(self.notes),
         }
