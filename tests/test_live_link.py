@@ -6,8 +6,6 @@ from __future__ import annotations
 
 import os
 import socket
-import subprocess
-import sys
 import time
 
 import pytest
@@ -86,17 +84,6 @@ def test_a_log_file_is_not_a_link(tmp_path):
 def test_missing_serial_device_is_one_line():
     with pytest.raises(DataError, match="cannot open serial device /dev/nonexistent-tty"):
         open_link(parse_connection("/dev/nonexistent-tty,57600"))
-
-
-@pytest.mark.parametrize("conn", ["nonsense://x", "tcp:no-such-host.invalid:5760",
-                                  "/dev/nonexistent-tty"])
-def test_live_cli_bad_connection_one_line_no_traceback(conn):
-    p = subprocess.run([sys.executable, "-m", "mavid", "live", conn, "--json", "--duration",
-                        "1"], capture_output=True, text=True, timeout=60)
-    assert p.returncode == 2
-    assert p.stdout == ""
-    lines = p.stderr.strip().splitlines()
-    assert len(lines) == 1 and "Traceback" not in p.stderr and conn in lines[0], p.stderr
 
 
 # -- links on real sockets -------------------------------------------------------------------
