@@ -4,6 +4,7 @@ SITL recordings: silent drops found within 1 s, no false alarms on flights witho
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -178,7 +179,7 @@ def test_bundled_silent_drop_is_placed_in_its_uncertainty_interval(tmp_path):
     assert "between" in a.detail
 
 
-from conftest import REFDATA  # noqa: E402
+REFDATA = Path(__file__).resolve().parents[2] / "shared" / "refdata" / "logs"
 
 
 @pytest.mark.skipif(not REFDATA.is_dir(), reason="public reference logs not available")
