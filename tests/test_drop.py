@@ -19,7 +19,7 @@ from mavid.drop import (
     find_drop_event,
     is_release,
 )
-from mavid.drop_render import drop_table
+from mavid.drop.render import drop_table
 from mavid.identify import identify
 from mavid.logs import load
 from mavid.logs.flightlog import FlightLog, LogEvent, MessageTable
@@ -140,7 +140,7 @@ def test_significance_needs_a_real_shift():
 
 def test_drop_plot_is_written(drop_flights, tmp_path):
     from mavid.drop import analyse_drop
-    from mavid.drop_plots import save_drop_plot
+    from mavid.drop.plots import save_drop_plot
 
     _, _, log, chans = drop_flights[0]
     a = analyse_drop(log, {k: chans[k] for k in ("roll", "altitude")})

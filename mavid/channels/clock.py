@@ -2,11 +2,7 @@
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
-
-from mavid.logs.flightlog import FlightLog
 
 
 def boot_to_arrival(arrival: np.ndarray, boot: np.ndarray) -> np.ndarray | None:
@@ -34,28 +30,3 @@ def boot_to_arrival(arrival: np.ndarray, boot: np.ndarray) -> np.ndarray | None:
             off = np.full(b.size, d.min())
         out[m] = b + off
     return out
-
-
-
-def log_span(log: FlightLog) -> tuple[float, float]:
-    """(first, last) data time of the log [s, log clock], from the tables whose clock advances:
-    zero or constant timestamps (some ULog topics) are ignored."""
-    lo, hi = math.inf, -math.inf
-    for tab in log.messages.values():
-        t = tab.t_log[np.isfinite(tab.t_log)]
-        if log.format != "text":
-            t = t[t > 0]
-        if t.size > 1 and np.ptp(t) > 0:
-            lo, hi = min(lo, float(t.min())), max(hi, float(t.max()))
-    if lo > hi:  # nothing advances: fall back to whatever is there
-        for tab in log.messages.values():
-            t = tab.t_log[np.isfinite(tab.t_log)]
-            if t.size:
-                lo, hi = min(lo, float(t.min())), max(hi, float(t.max()))
-    return (lo, hi) if lo <= hi else (0.0, 0.0)
-
-
-def _log_start(log: FlightLog) -> float:
-    return log_span(log)[0]
-
-

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from mavid.channels.clock import log_span
 from mavid.channels.rc import rc_map
 from mavid.channels.series import Series, clean
 from mavid.channels.sources import Sources, heading_frame
@@ -23,7 +22,7 @@ class DataflashSources(Sources):
 
     def __init__(self, log: FlightLog):
         super().__init__(log)
-        self.t0 = log_span(log)[0]
+        self.t0 = log.t0
         att = log.messages.get("ATT")
         # sdlog2 (.px4log) ATT has quaternion columns and angles in rad
         self.px4 = att is not None and "qw" in att.fields

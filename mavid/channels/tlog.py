@@ -40,7 +40,7 @@ class TlogSources(Sources):
 
     def __init__(self, log: FlightLog):
         super().__init__(log)
-        self.t0 = min(float(np.min(t.t_log)) for t in log.messages.values() if len(t))
+        self.t0 = log.t0
         self.sysid = log.sysid
         self._tabs: dict[str, MessageTable | None] = {}
 

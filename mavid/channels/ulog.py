@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from mavid.channels.clock import log_span
 from mavid.channels.rc import calibrate_pwm, rc_map
 from mavid.channels.series import Series, clean
 from mavid.channels.sources import Sources, heading_frame
@@ -23,7 +22,7 @@ class UlogSources(Sources):
 
     def __init__(self, log: FlightLog):
         super().__init__(log)
-        self.t0 = log_span(log)[0]
+        self.t0 = log.t0
 
     def tab(self, name: str) -> MessageTable | None:
         tab = self.log.messages.get(name)

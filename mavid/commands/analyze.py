@@ -62,7 +62,7 @@ def run(args: argparse.Namespace) -> int:
 
         save_analysis_plot(report, args.plot)
         if report.drop_analysis is not None:
-            from mavid.drop_plots import save_drop_plot
+            from mavid.drop.plots import save_drop_plot
 
             p = Path(args.plot)
             drop_plot = str(p.with_name(p.stem + "-drop" + p.suffix))
@@ -76,7 +76,7 @@ def run(args: argparse.Namespace) -> int:
         d = report.sections.get("drop")
         if d is not None:
             from mavid.console import console
-            from mavid.drop_render import drop_table, readings
+            from mavid.drop.render import drop_table, readings
 
             console().print(drop_table(d))
             for line in readings(d):

@@ -31,7 +31,7 @@ def run(args: argparse.Namespace) -> int:
     from mavid.analysis import add_section, analyze_log
     from mavid.commands.analyze import print_table
     from mavid.console import console
-    from mavid.drop_render import drop_table, readings
+    from mavid.drop.render import drop_table, readings
     from mavid.errors import DataError
 
     out = Path(args.out)
@@ -82,7 +82,7 @@ def run(args: argparse.Namespace) -> int:
         save_analysis_plot(report, out / "analysis.png")
         written.append(out / "analysis.png")
         if analysis is not None:
-            from mavid.drop_plots import save_drop_plot
+            from mavid.drop.plots import save_drop_plot
 
             save_drop_plot(analysis, chans, out / "drop.png")
             written.append(out / "drop.png")

@@ -53,7 +53,7 @@ def table(session, status: str):
 
 def run(args: argparse.Namespace) -> int:
     from mavid.console import console
-    from mavid.drop_render import drop_table, readings
+    from mavid.drop.render import drop_table, readings
     from mavid.errors import DataError
     from mavid.live import LiveSession
     from mavid.live.loop import connect, receive

@@ -1,14 +1,5 @@
-"""Payload drop: when it happened (from the log's events, else detected) and how each channel's
-dynamics changed, with the paper's physical reading.
-
-    report = drop_report(log, channels)     # dict for `mavid analyze --json` key "drop", or None
-    analysis = analyse_drop(log, channels)  # the same with the Identification objects (plots)
-
-Drop time: a release command in the log (MAVLink COMMAND_LONG/COMMAND_INT MAV_CMD_DO_GRIPPER
-with param2 = 0 (GRIPPER_ACTION_RELEASE), MAV_CMD_DO_SET_SERVO on the payload servo, their
-accepted COMMAND_ACK, a STATUSTEXT naming a release/drop; DataFlash CMD (mission item), EV
-GRIPPER_RELEASE; ULog vehicle_command). Without one, `mavid.detect` searches every channel for a
-change of dynamics. Times are seconds since the start of the log, like the channels' t.
+"""Payload drop: how each channel's dynamics changed across the drop, with the paper's physical
+reading (the drop time from mavid.drop.events, else detected by mavid.detect).
 
 Per channel: T, zeta, k before and after (mavid.identify.identify on the excited data of each
 side, excluding GUARD s around the drop, or the detector's uncertainty interval), 95 % CIs,
@@ -21,12 +12,11 @@ zeta rise.
 from __future__ import annotations
 
 import math
-import re
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from mavid.channels import Channel, log_span
+from mavid.channels import Channel
 from mavid.detect import (
     DEFAULT_THRESHOLD,
     ChannelData,
@@ -35,110 +25,17 @@ from mavid.detect import (
     detect_change,
     refine_change,
 )
+from mavid.drop.events import find_drop_event
 from mavid.errors import ChannelError, MavidError
 from mavid.identify import Identification, identify
 from mavid.identify.covariance import Z95
-from mavid.logs.flightlog import FlightLog, LogEvent
+from mavid.logs.flightlog import FlightLog
 from mavid.model import inertia_ratio, payload_fraction
 
-MAV_CMD_DO_SET_SERVO = 183
-MAV_CMD_DO_GRIPPER = 211
-GRIPPER_ACTION_RELEASE = 0
-EV_GRIPPER_RELEASE = 112  # ArduPilot AP_Logger LogEvent
-SERVO_FUNCTION_GRIPPER = 28  # ArduPilot SERVOn_FUNCTION
 MIN_SIDE_SEGMENT = 4.0  # s: shortest piece of an excitation segment used on one side
 MAX_SIDE = 300.0  # [s] of data used on each side of a drop (nearest to it)
 GUARD = 1.0  # s excluded on each side of a logged drop (the transition)
 MIN_FIT_FOR_DETECTION = 50.0  # % whole-channel fit below which a channel is not scanned
-RELEASE_TEXT = re.compile(r"\b(payload|gripper|cargo)\b.*\b(releas|drop|open)|"
-                           r"\b(releas|drop)\w*\b.*\b(payload|cargo)\b", re.I)
-
-
-# =============================================================================================
-# drop time from the log
-# =============================================================================================
-@dataclass
-class DropEvent:
-    """A logged release: t [s since log start], what said so."""
-
-    t: float
-    text: str
-
-
-def log_t0(log: FlightLog) -> float:
-    """The log-clock time [s] that the channels' t = 0 stands for (mavid.channels' choice)."""
-    if log.format == "tlog":
-        return min(float(np.min(t.t_log)) for t in log.messages.values() if len(t))
-    if log.format == "text":
-        return 0.0
-    return log_span(log)[0]
-
-
-def _num(d: dict, *keys: str) -> float | None:
-    for k in keys:
-        if k in d:
-            try:
-                return float(d[k])
-            except (TypeError, ValueError):
-                return None
-    return None
-
-
-def payload_servos(params: dict[str, float]) -> set[int]:
-    out = {int(v) for k, v in params.items() if k == "SIM_PLD_SERVO"}
-    out |= {int(m.group(1)) for k, v in params.items()
-            if (m := re.fullmatch(r"SERVO(\d+)_FUNCTION", k)) and v == SERVO_FUNCTION_GRIPPER}
-    return out
-
-
-def _command_id(ev: LogEvent) -> int | None:
-    cid = _num(ev.data, "command", "CId")
-    if cid is not None:
-        return int(cid)
-    if ev.text == "MAV_CMD_DO_GRIPPER":
-        return MAV_CMD_DO_GRIPPER
-    if ev.text == "MAV_CMD_DO_SET_SERVO":
-        return MAV_CMD_DO_SET_SERVO
-    return None
-
-
-def is_release(ev: LogEvent, servos: set[int]) -> str | None:
-    """Why `ev` is a payload release (a short description), or None."""
-    if ev.kind == "command":
-        cid = _command_id(ev)
-        if cid == MAV_CMD_DO_GRIPPER:
-            action = _num(ev.data, "param2", "Prm2")
-            if action is None or int(action) == GRIPPER_ACTION_RELEASE:
-                return "MAV_CMD_DO_GRIPPER release"
-        elif cid == MAV_CMD_DO_SET_SERVO:
-            servo = _num(ev.data, "param1", "Prm1")
-            if servo is not None and int(servo) in servos:
-                return f"MAV_CMD_DO_SET_SERVO on payload servo {int(servo)}"
-    elif ev.kind == "command_ack":
-        if _command_id(ev) == MAV_CMD_DO_GRIPPER and int(_num(ev.data, "result") or 0) == 0:
-            return "COMMAND_ACK of MAV_CMD_DO_GRIPPER (accepted)"
-    elif ev.kind == "event":
-        if int(_num(ev.data, "id") or -1) == EV_GRIPPER_RELEASE:
-            return "EV GRIPPER_RELEASE"
-    elif ev.kind == "statustext" and RELEASE_TEXT.search(ev.text or ""):
-        return f'STATUSTEXT "{ev.text}"'
-    return None
-
-
-def find_drop_event(log: FlightLog) -> DropEvent | None:
-    """The first release the log records (commands win over acks and texts at equal times)."""
-    servos = payload_servos(log.params)
-    t0 = log_t0(log)
-    rank = {"command": 0, "command_ack": 1, "event": 1, "statustext": 2}
-    hits = []
-    for ev in log.events:
-        why = is_release(ev, servos)
-        if why is not None and math.isfinite(ev.t):
-            hits.append((ev.t - t0, rank.get(ev.kind, 3), why))
-    if not hits:
-        return None
-    t, _, why = min(hits)
-    return DropEvent(float(t), why)
 
 
 # =============================================================================================

@@ -13,7 +13,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from mavid.channels import Channel  # noqa: E402
-from mavid.drop import DropAnalysis  # noqa: E402
+from mavid.drop.analysis import DropAnalysis  # noqa: E402
 from mavid.errors import ChannelError  # noqa: E402
 from mavid.identify import Identification  # noqa: E402
 from mavid.online import batch_track  # noqa: E402

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -93,3 +94,36 @@ class FlightLog:
     # samples stamped earlier (the last value published before logging began) are kept as
     # initial state but do not move the log's time span or origin
     data_start: float | None = None
+
+    def span(self) -> tuple[float, float]:
+        """(first, last) data time [s, log clock]: see log_span."""
+        return log_span(self)
+
+    @property
+    def t0(self) -> float:
+        """The log-clock time [s] that t = 0 stands for everywhere downstream (channels, events,
+        the drop report, mode timelines): a tlog's first record (its arrival clock), the first
+        advancing timestamp of a DataFlash/ULog log (log_span), 0 for a text trial."""
+        if self.format == "tlog":
+            return min(float(np.min(t.t_log)) for t in self.messages.values() if len(t))
+        if self.format == "text":
+            return 0.0
+        return log_span(self)[0]
+
+
+def log_span(log: FlightLog) -> tuple[float, float]:
+    """(first, last) data time of the log [s, log clock], from the tables whose clock advances:
+    zero or constant timestamps (some ULog topics) are ignored."""
+    lo, hi = math.inf, -math.inf
+    for tab in log.messages.values():
+        t = tab.t_log[np.isfinite(tab.t_log)]
+        if log.format != "text":
+            t = t[t > 0]
+        if t.size > 1 and np.ptp(t) > 0:
+            lo, hi = min(lo, float(t.min())), max(hi, float(t.max()))
+    if lo > hi:  # nothing advances: fall back to whatever is there
+        for tab in log.messages.values():
+            t = tab.t_log[np.isfinite(tab.t_log)]
+            if t.size:
+                lo, hi = min(lo, float(t.min())), max(hi, float(t.max()))
+    return (lo, hi) if lo <= hi else (0.0, 0.0)
