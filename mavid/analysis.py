@@ -143,8 +143,7 @@ def flight_section(log: FlightLog, chans: dict) -> dict | None:
 
 
 def _origin(log: FlightLog) -> float:
-    lo, _ = log_span(log)
-    return lo
+    return log.t0  # the channels' t = 0
 
 
 def _identity(log: FlightLog) -> dict:
