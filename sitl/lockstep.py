@@ -12,9 +12,10 @@ from pathlib import Path
 import numpy as np
 
 from mavid.errors import DataError
+from mavid.logs.tlog_write import TlogWriter
 from sitl.autopilot import Autopilot
 from sitl.scenario import AXES, CHANNELS, Scenario, resolve
-from sitl.tlog import TlogWriter, write_truth
+from sitl.tlog import write_truth
 
 
 @dataclass

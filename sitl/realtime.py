@@ -13,9 +13,10 @@ import threading
 import time
 from pathlib import Path
 
+from mavid.logs.tlog_write import TlogWriter
 from sitl.autopilot import Autopilot
 from sitl.links import TcpServer, UdpOut
-from sitl.tlog import TlogWriter, write_truth
+from sitl.tlog import write_truth
 
 MAX_CATCHUP = 400  # steps run at once when late; beyond that the clock is re-based
 

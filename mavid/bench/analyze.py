@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import argparse
 import math
-import struct
 import sys
 import tempfile
 import time
@@ -22,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
+from mavid.logs.tlog_write import TlogWriter
 from mavid.model import SecondOrder
 
 HELP = "time load + channels + identify on a synthetic N-hour 50 Hz tlog (target < 5 s / hour)"
@@ -156,9 +156,9 @@ def write_synthetic_flight(path: str | Path, duration: float, *, seed: int = 0,
                                                     int(alt[i] * 1000), 0, 0,
                                                     int(-climb[i] * 100), 0), ti)
     recs.sort(key=lambda r: r[0])
-    with open(path, "wb") as fh:
+    with TlogWriter(path) as fh:
         for ts, pkt in recs:
-            fh.write(struct.pack(">Q", ts) + pkt)
+            fh.write(ts, pkt)
     return SyntheticFlight(Path(path), duration, len(recs), models, t, sticks)
 
 

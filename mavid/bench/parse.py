@@ -11,7 +11,6 @@ from __future__ import annotations
 import argparse
 import math
 import os
-import struct
 import tempfile
 import time
 from pathlib import Path
@@ -19,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from mavid.errors import LogFormatError, MavidError
+from mavid.logs.tlog_write import tlog_record
 
 HELP = "time the fast tlog reader against pymavlink's recv_match loop (values checked equal)"
 
@@ -67,7 +67,7 @@ class TlogBuilder:
         pkt = msg.pack(mav, force_mavlink1=mavlink1)
         mav.seq = (mav.seq + 1) % 256
         off = len(self.data)
-        self.data += struct.pack(">Q", t_us) + pkt
+        self.data += tlog_record(t_us, pkt)
         self.records.append((off, len(self.data), t_us, pkt))
         return pkt
 

@@ -10,6 +10,7 @@ The message -> sample mapping is mavid.channels.mavlink's, the same functions th
 extractor uses; see mavid.live.session.
 """
 
-from mavid.live.session import LiveExtractor, LiveSession, tlog_record
+from mavid.live.session import LiveExtractor, LiveSession
+from mavid.logs.tlog_write import message_record as tlog_record  # a received message
 
 __all__ = ["LiveExtractor", "LiveSession", "tlog_record"]

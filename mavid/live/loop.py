@@ -16,7 +16,8 @@ from dataclasses import dataclass
 from typing import BinaryIO
 
 from mavid.errors import DataError
-from mavid.live.session import LiveSession, tlog_record
+from mavid.live.session import LiveSession
+from mavid.logs.tlog_write import message_record
 
 REFRESH = 0.25  # s between status updates
 LINK_LOST = 2.0  # s without a message before the link counts as lost
@@ -78,7 +79,7 @@ def receive(mav, session: LiveSession, *, duration: float | None = None,
             if msg is not None and msg.get_type() != "BAD_DATA":
                 last_msg = now
                 if tlog is not None:
-                    tlog.write(tlog_record(msg))
+                    tlog.write(message_record(msg))
                 if "drop" in session.handle(msg) and on_drop is not None:
                     rep = session.report()
                     if rep is not None:

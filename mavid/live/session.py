@@ -24,7 +24,6 @@ release STATUSTEXT on the link gives the time; otherwise an online alarm
 from __future__ import annotations
 
 import math
-import time
 from collections import deque
 from dataclasses import dataclass
 
@@ -223,10 +222,3 @@ class LiveSession:
         return {"messages": self.n_messages, "reboots": self.n_reboots,
                 "channels": self.rows(), "drop": reports[-1] if reports else None,
                 "drops": reports}
-
-
-def tlog_record(msg, now: float | None = None) -> bytes:
-    """8-byte big-endian µs wall-clock timestamp + the raw packet, as ground stations log."""
-    now = time.time() if now is None else now
-    return int(now * 1e6).to_bytes(8, "big") + bytes(msg.get_msgbuf())
-
