@@ -24,6 +24,7 @@ import numpy as np
 from mavid.channels import Channel, available_channels, extract_channels, log_span
 from mavid.errors import ChannelError, MavidError
 from mavid.identify import Identification, identify
+from mavid.jsonsafe import json_safe
 from mavid.logs import FlightLog, load
 from mavid.segments import (
     DEFAULT_MIN_LENGTH,
@@ -158,21 +159,6 @@ def _identity(log: FlightLog) -> dict:
 def add_section(report: AnalysisReport, name: str, value: object) -> None:
     """Attach an extra top-level entry (e.g. 'drop') to the report's dictionary."""
     report.sections[name] = value
-
-
-def json_safe(obj):
-    """Replace NaN/inf floats by None and numpy scalars/arrays by Python values, recursively."""
-    if isinstance(obj, dict):
-        return {str(k): json_safe(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [json_safe(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return json_safe(obj.tolist())
-    if isinstance(obj, np.generic):
-        obj = obj.item()
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    return obj
 
 
 def log_duration(log: FlightLog) -> float:

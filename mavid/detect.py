@@ -32,6 +32,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from mavid.identify.svf import Prefilter
+from mavid.jsonsafe import finite_or_none
 from mavid.model import SecondOrder
 from mavid.online import OnlineConfig, OnlineEstimator
 from mavid.segments import DEFAULT_THRESHOLD as EXCITE_STD
@@ -92,13 +93,11 @@ class Detection:
     support: int = 0  # channels whose own statistic backs the change
 
     def to_dict(self) -> dict:
-        def f(x: float) -> float | None:
-            return float(x) if math.isfinite(x) else None
-
+        f = finite_or_none
         return {"detected": self.detected, "t": f(self.t), "t_coarse": f(self.t_coarse),
                 "interval": [f(self.interval[0]), f(self.interval[1])],
                 "stat": self.stat, "threshold": self.threshold, "support": self.support,
-                "channels": {n: {"t_peak": p.peak[0] if math.isfinite(p.peak[0]) else None,
+                "channels": {n: {"t_peak": f(p.peak[0]),
                                  "stat_peak": p.peak[1]} for n, p in self.profiles.items()}}
 
 

@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from mavid.errors import MavidError
+from mavid.jsonsafe import finite_or_none
 
 Z_LIMIT = 3.5
 MIN_LOGS = 2
@@ -68,8 +69,7 @@ class FleetReport:
         return [s for s in self.stats if s.outlier]
 
     def to_dict(self) -> dict:
-        def f(x):
-            return None if x is None or not math.isfinite(x) else x
+        f = finite_or_none
 
         return {
             "n_logs": self.n_logs, "n_errors": self.n_errors,

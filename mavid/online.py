@@ -36,6 +36,7 @@ import numpy as np
 
 from mavid.identify.covariance import Z95
 from mavid.identify.linsolve import solve_small
+from mavid.jsonsafe import finite_or_none
 
 NOT_IDENTIFIABLE = "not identifiable"
 TRACKING = "tracking"
@@ -93,9 +94,7 @@ class OnlineEstimate:
         return self.state != NOT_IDENTIFIABLE
 
     def to_dict(self) -> dict:
-        def f(x: float) -> float | None:
-            return float(x) if math.isfinite(x) else None
-
+        f = finite_or_none
         return {"t": self.t, "state": self.state, "T": f(self.T), "zeta": f(self.zeta),
                 "k": f(self.k), "bias": f(self.bias), "T_ci": [f(c) for c in self.T_ci],
                 "zeta_ci": [f(c) for c in self.zeta_ci], "k_ci": [f(c) for c in self.k_ci],

@@ -29,6 +29,7 @@ from mavid.drop.events import find_drop_event
 from mavid.errors import ChannelError, MavidError
 from mavid.identify import Identification, identify
 from mavid.identify.covariance import Z95
+from mavid.jsonsafe import finite_or_none as _fin
 from mavid.logs.flightlog import FlightLog
 from mavid.model import inertia_ratio, payload_fraction
 
@@ -79,10 +80,6 @@ def _sd(ci: tuple[float, float]) -> float:
     lo, hi = ci
     s = (hi - lo) / (2.0 * Z95)
     return s if math.isfinite(s) and s > 0 else math.nan
-
-
-def _fin(x: float) -> float | None:
-    return float(x) if x is not None and math.isfinite(x) else None
 
 
 def compare(pre: Identification, post: Identification) -> dict:

@@ -7,6 +7,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from mavid.jsonsafe import finite_or_none
 from mavid.model import SecondOrder
 
 Interval = tuple[float, float]
@@ -63,8 +64,7 @@ class Identification:
     def to_dict(self) -> dict:
         """JSON-ready dictionary (NaN becomes None)."""
 
-        def f(x: float) -> float | None:
-            return None if x is None or not math.isfinite(x) else float(x)
+        f = finite_or_none
 
         def ci(c: Interval) -> list[float | None]:
             return [f(c[0]), f(c[1])]

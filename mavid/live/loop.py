@@ -16,6 +16,7 @@ from dataclasses import dataclass
 from typing import BinaryIO
 
 from mavid.errors import DataError
+from mavid.jsonsafe import finite_or_none
 from mavid.live.session import LiveSession
 from mavid.logs.tlog_write import message_record
 
@@ -48,8 +49,7 @@ def connect(conn: str):
 
 
 def status(session: LiveSession, lost: bool) -> LinkStatus:
-    t = session.x.t_boot
-    return LinkStatus(session.n_messages, lost, t if math.isfinite(t) else None,
+    return LinkStatus(session.n_messages, lost, finite_or_none(session.x.t_boot),
                       session.drop_t, session.drop_source)
 
 
