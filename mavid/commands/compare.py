@@ -93,7 +93,8 @@ def run(args: argparse.Namespace) -> int:
     for line in table_lines(pairs):
         con.print(line, markup=False, highlight=False)
     for s in skipped:
-        con.print(f"not compared: {s}", markup=False, highlight=False)
+        for line in textwrap.wrap(f"not compared: {s}", 78, subsequent_indent="  "):
+            con.print(line, markup=False, highlight=False)
     con.print(f"retune advice ({fw}; advice only, nothing is written to the vehicle):")
     for line in advice.lines():
         con.print("  " + line, markup=False, highlight=False)
