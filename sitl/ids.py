@@ -54,3 +54,7 @@ def _i(v: float, lo: int, hi: int) -> int:
 
 def _f(v: float, default: float = 0.0) -> float:
     return v if math.isfinite(v) else default
+#: The mavid channel (mavid.channels.spec) each SITL channel is: the one vocabulary between the
+#: layers. The SITL names its velocities by the body axis; mavid by the heading frame (vx, vy).
+MAVID_CHANNEL = {"roll": "roll", "pitch": "pitch", "altitude": "altitude", "forward": "vx",
+                 "lateral": "vy", "yaw_rate": "yaw_rate"}

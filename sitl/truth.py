@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from sitl.ids import OUTPUT_FIELD, RCMAP
+from mavid.channels.spec import to_channel_units
+from sitl.ids import MAVID_CHANNEL, OUTPUT_FIELD, RCMAP
 from sitl.programme import StepPilot
 from sitl.scenario import CHANNELS, KINDS, UNITS
 
@@ -28,8 +29,12 @@ class Truth:
                 return {"T": m.T, "zeta": m.zeta, "k": m.k * sign, "delay": m.delay,
                         "bias": bias}
 
+            mavid_name = MAVID_CHANNEL[name]
             chans[name] = {
                 "kind": KINDS[name], "units": UNITS[name], "axis": spec.axis,
+                # mavid's name of this channel, and its response unit per SITL unit (k, bias)
+                "mavid": {"channel": mavid_name,
+                          "unit_factor": to_channel_units(mavid_name, UNITS[name])},
                 "rc_channel": rc, "sign": spec.sign,
                 "input": f"u = (RC_CHANNELS.chan{rc}_raw - 1500) / 500 (stick -1..1)",
                 "output": OUTPUT_FIELD[name],

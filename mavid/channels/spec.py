@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 CHANNELS = ("roll", "pitch", "yaw_rate", "altitude", "climb_rate", "vx", "vy")
 TEXT_CHANNEL = "trial"
 MAX_RATE_HZ = 50.0
@@ -18,3 +20,18 @@ SPEC: dict[str, tuple[str, float, str, str]] = {
     "vy": ("roll", 1.0, "vy", "m/s"),
 }
 AXES = ("roll", "pitch", "throttle", "yaw")
+
+#: The unit conversions into the channels' units (SPEC): factor per (from unit, channel unit).
+UNIT_FACTOR = {("rad", "deg"): 180.0 / math.pi, ("rad/s", "deg/s"): 180.0 / math.pi,
+               ("deg", "deg"): 1.0, ("deg/s", "deg/s"): 1.0, ("m", "m"): 1.0,
+               ("m/s", "m/s"): 1.0}
+
+
+def to_channel_units(channel: str, unit: str) -> float:
+    """Factor turning a value in `unit` into channel's response unit (SPEC); ValueError if the
+    units do not convert (e.g. m into deg)."""
+    target = SPEC[channel][3]
+    try:
+        return UNIT_FACTOR[(unit, target)]
+    except KeyError:
+        raise ValueError(f"{unit} does not convert into {channel}'s {target}") from None

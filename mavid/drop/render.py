@@ -5,8 +5,6 @@ from __future__ import annotations
 
 from rich.table import Table
 
-SITL_NAMES = {"vx": "forward", "vy": "lateral"}  # mavid channel -> SITL truth channel
-
 
 def _g(x: float | None, fmt: str = ".3g") -> str:
     return "-" if x is None else format(x, fmt)
@@ -27,6 +25,15 @@ def _share(x: float | None) -> str:
     """The implied payload fraction 1 - J2/J1, sign kept: negative when T rose (the inertia
     grew, which a release cannot explain)."""
     return "-" if x is None else f"{100 * x:.1f} %"
+
+
+def _truth_of(truth: dict, name: str) -> dict | None:
+    """The truth entry of mavid channel `name` (a SITL truth says which of its channels is
+    which mavid channel: "mavid": {"channel": ...})."""
+    for key, tc in truth.items():
+        if tc.get("mavid", {}).get("channel", key) == name:
+            return tc
+    return None
 
 
 def drop_table(report: dict, truth: dict | None = None) -> Table:
@@ -55,7 +62,7 @@ def drop_table(report: dict, truth: dict | None = None) -> Table:
                     _pct(sh["k"]), "yes" if c["significant"] else "no",
                     _g(ph["inertia_ratio"], ".3f"), _share(ph["payload_fraction"])]
         if truth is not None:
-            tc = truth.get(SITL_NAMES.get(c["name"], c["name"]))
+            tc = _truth_of(truth, c["name"])
             row.append("-" if tc is None else
                        f"{tc['before']['T']:.3f}, {tc['before']['zeta']:.3f} → "
                        f"{tc['after']['T']:.3f}, {tc['after']['zeta']:.3f}")
