@@ -243,10 +243,10 @@ def print_tables(summ: dict, n: int, wall: float) -> None:
     c = Table(title="95 % interval coverage [%] and trust (fits)")
     c.add_column("level")
     for p in PARAMS:
-        c.add_column(f"cover {p}", justify="right")
+        c.add_column(f"cov {p}", justify="right")
     c.add_column("trusted", justify="right")
     c.add_column(f">{BAD:.0%} off", justify="right")
-    c.add_column("& trust", justify="right")
+    c.add_column("of them\ntrusted", justify="right")
     c.add_column("s/fl", justify="right")
     for level, s in summ.items():
         c.add_row(level, *(f"{s[f'{p}_coverage_pct']:.0f}" for p in PARAMS),
