@@ -27,14 +27,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from mavid.channels import Channel, log_span
-from mavid.detect import (
-    DEFAULT_THRESHOLD,
-    ChannelData,
-    Detection,
-    change_profile,
-    detect_change,
-    refine_change,
-)
+from mavid.detect import DEFAULT_THRESHOLD, Detection, change_profile, detect_change
+from mavid.detect.refine import ChannelData, refine_change
+from mavid.detect.scan import excited_mask
 from mavid.errors import ChannelError, MavidError
 from mavid.identify import Identification, identify
 from mavid.identify.covariance import Z95
@@ -50,6 +45,9 @@ MIN_SIDE_SEGMENT = 4.0  # s: shortest piece of an excitation segment used on one
 MAX_SIDE = 300.0  # [s] of data used on each side of a drop (nearest to it)
 GUARD = 1.0  # s excluded on each side of a logged drop (the transition)
 MIN_FIT_FOR_DETECTION = 50.0  # % whole-channel fit below which a channel is not scanned
+OE_LEVEL = 10.8  # least output-error LR of the placed switch (chi-square(1) 99.9 %)
+PAYLOAD_DROP = "payload drop"
+CHANGE_OF_DYNAMICS = "change of dynamics"
 RELEASE_TEXT = re.compile(r"\b(payload|gripper|cargo)\b.*\b(releas|drop|open)|"
                            r"\b(releas|drop)\w*\b.*\b(payload|cargo)\b", re.I)
 
@@ -303,9 +301,12 @@ class DropAnalysis:
     excluded: tuple[float, float]
     channels: list[ChannelShift]
     detection: Detection | None = None
+    kind: str = PAYLOAD_DROP  # or CHANGE_OF_DYNAMICS (see drop_physics)
+    physics: str = ""
 
     def to_dict(self) -> dict:
         d: dict = {"t": self.t, "source": self.source, "detail": self.detail,
+                   "kind": self.kind, "physics": self.physics,
                    "excluded": [self.excluded[0], self.excluded[1]],
                    "channels": [c.to_dict() for c in self.channels]}
         if self.detection is not None:
@@ -331,8 +332,8 @@ def shifts_at(channels: dict[str, Channel | ChannelError], lo: float, hi: float,
 def detect_drop(channels: dict[str, Channel | ChannelError],
                 threshold: float = DEFAULT_THRESHOLD) -> Detection:
     """Offline change search over every channel that a single model fits (mavid.detect):
-    the joint likelihood-ratio scan finds it, refine_change places it; `Detection.t` is the
-    refined time and `interval` its uncertainty."""
+    the joint likelihood-ratio scan of the whitened regressions places it; `Detection.t` is
+    the change time, `interval` where the data allow it to be (95 %)."""
     profiles, data = [], []
     for name, ch in channels.items():
         if not isinstance(ch, Channel) or not ch.segments:
@@ -352,19 +353,22 @@ def detect_drop(channels: dict[str, Channel | ChannelError],
             continue
         if not (r.fit_percent >= MIN_FIT_FOR_DETECTION and r.T > 0):
             continue
-        delay = max(r.delay, 0.0)
-        profiles.append(change_profile(ch.t, ch.u, ch.y, bandwidth=1.0 / r.T, delay=delay,
-                                       weights=w, name=name))
-        data.append(ChannelData(name, ch.t, ch.u, ch.y, w, ch.valid, r.T, delay))
+        w &= excited_mask(ch.u, ch.dt, ch.valid)
+        profiles.append(change_profile(ch.t, ch.u, ch.y, bandwidth=1.0 / r.T,
+                                       delay=max(r.delay, 0.0), weights=w, name=name))
+        data.append(ChannelData(name, ch.t, ch.u, ch.y, w, ch.valid, r.T, max(r.delay, 0.0),
+                                profiles[-1].peak[0]))
     det = detect_change(profiles, threshold)
     if det.detected:
-        a, b = _plateau(det)
-        ref = refine_change(data, det.t, half_width=max(3.0, 0.5 * (b - a) + 1.0))
-        if ref is not None:
-            det.t_coarse = det.t
-            det.t, det.interval = ref[0], (ref[1], ref[2])
-        else:
-            det.interval = (a, b)
+        # The scan's filter smears a change over ~2T after it: look from before its bound.
+        lead = 2.0 + 2.0 * max(d.T for d in data)
+        place = refine_change(data, det.interval[0] - lead, det.interval[1] + 1.0)
+        if place is not None and place.gain < OE_LEVEL:
+            # Switching between the side models explains the window no better than either
+            # alone: the scan saw estimator bias, not a change.
+            det.detected = False
+        elif place is not None:
+            det.t_coarse, det.t, det.interval = det.t, place.t, (place.lo, place.hi)
     return det
 
 
@@ -388,30 +392,42 @@ def analyse_drop(log: FlightLog | None, channels: dict[str, Channel | ChannelErr
         a, b = det.interval
         excl = (min(a, t - GUARD), max(b, t + GUARD))
         detail = (f"change of dynamics detected (joint likelihood ratio {det.stat:.0f} > "
-                  f"{det.threshold:.0f}); the data place it between {a:.1f} and {b:.1f} s")
+                  f"{det.threshold:.0f}); the data place it between {a:.2f} and {b:.2f} s "
+                  f"(95 %)")
     shifts = shifts_at(channels, excl[0], excl[1], method)
-    if source == "detected" and not any(c.ok and c.to_dict().get("significant")
-                                        for c in shifts):
-        # A change statistic alone is not a drop: without one channel whose trustworthy
-        # before/after fits differ significantly there is nothing to report (real logs with
-        # model mismatch can raise the statistic).
-        return None
-    return DropAnalysis(float(t), source, detail, (float(excl[0]), float(excl[1])), shifts, det)
+    kind, physics = PAYLOAD_DROP, ""
+    if source == "detected":
+        if not any(c.ok and c.to_dict().get("significant") for c in shifts):
+            # A change statistic alone is not a drop: without one channel whose trustworthy
+            # before/after fits differ significantly there is nothing to report (real logs
+            # with model mismatch can raise the statistic).
+            return None
+        kind, physics = drop_physics(shifts)
+    return DropAnalysis(float(t), source, detail, (float(excl[0]), float(excl[1])), shifts, det,
+                        kind, physics)
 
 
-def _plateau(det: Detection) -> tuple[float, float]:
-    """The grid run within 1 % of the joint maximum (where the data cannot tell)."""
-    j = det.joint
-    if j.size == 0:
-        return det.t, det.t
-    near = j >= det.stat - 0.01 * det.stat
-    i = int(np.argmin(np.abs(det.t_grid - det.t)))
-    a = e = i
-    while a > 0 and near[a - 1]:
-        a -= 1
-    while e < j.size - 1 and near[e + 1]:
-        e += 1
-    return float(det.t_grid[a]), float(det.t_grid[e])
+def drop_physics(shifts: list[ChannelShift]) -> tuple[str, str]:
+    """(kind, why) of a detected change: a payload drop lowers the inertia or mass, so T
+    falls on every channel whose T shifted significantly (zeta rises with the damping
+    unchanged); any significant rise of T, or a significant fall of zeta with T, is the other
+    way round (a payload picked up, a different airframe or mode): a change of dynamics."""
+    falls, against = [], []
+    for c in shifts:
+        if not c.ok:
+            continue
+        d = c.to_dict()
+        if not d["trustworthy"]:
+            continue
+        sig, sh = d["significant_params"], d["shift"]
+        if sig["T"] and sh["T"] is not None:
+            (falls if sh["T"] < 0 else against).append(f"{c.name} T {100 * sh['T']:+.0f} %")
+        if sig["zeta"] and sh["zeta"] is not None and sh["zeta"] < 0:
+            against.append(f"{c.name} zeta {100 * sh['zeta']:+.0f} %")
+    if against or not falls:
+        why = ", ".join(against) if against else "no channel's T fell significantly"
+        return CHANGE_OF_DYNAMICS, f"not a payload drop's signature (T falls, zeta rises): {why}"
+    return PAYLOAD_DROP, f"T fell on every affected channel ({', '.join(falls)})"
 
 
 def drop_report(log: FlightLog | None, channels: dict[str, Channel | ChannelError],

@@ -25,7 +25,10 @@ def _pct(x: float | None) -> str:
 
 def drop_table(report: dict, truth: dict | None = None) -> Table:
     """One row per channel: pre and post T, zeta (with CIs), shifts, significance, reading."""
-    title = (f"payload drop at {report['t']:.2f} s ({report['source']}: {report['detail']})")
+    title = (f"{report.get('kind', 'payload drop')} at {report['t']:.2f} s "
+             f"({report['source']}: {report['detail']})")
+    if report.get("physics"):
+        title += f"; {report['physics']}"
     tab = Table(title=title, title_justify="left")
     for col in ("channel", "T before [s]", "T after [s]", "ΔT", "ζ before", "ζ after", "Δζ",
                 "Δk", "significant", "J2/J1", "payload"):

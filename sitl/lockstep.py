@@ -6,6 +6,7 @@ writes the .tlog a ground station would have recorded and the truth JSON beside 
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -39,12 +40,13 @@ class Flight:
 def simulate(scenario: str | Path | Scenario | None = "payload-drop", seed: int = 0,
              path: str | Path | None = None, duration: float | None = None,
              keep_arrays: bool = True, sysid: int = 1, compid: int = 1,
-             pilot: str | None = None,
+             pilot: str | None = None, setup: Callable[[Autopilot], None] | None = None,
              **overrides) -> Flight:
     """Fly `scenario` in lockstep; write a .tlog (and FILE.tlog.truth.json) when `path` is given.
 
     overrides: Scenario fields to replace (e.g. drop_time=60.0, drop_event_in_log=False).
-    duration [s] defaults to the scenario's.
+    duration [s] defaults to the scenario's. setup(autopilot), when given, runs once before
+    the first step (e.g. to replace the pilot or wrap the plant's step with a disturbance).
     """
     sc = resolve(scenario)
     if overrides:
@@ -57,6 +59,8 @@ def simulate(scenario: str | Path | Scenario | None = "payload-drop", seed: int 
             raise DataError(f"duration must be > 0 s, got {duration}")
         sc = sc.with_(duration=float(duration))
     ap = Autopilot(sc, seed=seed, sysid=sysid, compid=compid, pilot=pilot)
+    if setup is not None:
+        setup(ap)
     n_steps = int(round(sc.duration / sc.dt))
     writer = TlogWriter(path) if path is not None else None
     if keep_arrays:

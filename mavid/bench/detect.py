@@ -1,0 +1,234 @@
+"""`mavid bench detect`: silent payload drops found from the dynamics alone, on lockstep SITL
+flights that vary the input (steps, chirps, mixed) and the air (calm, gusts), drops at random
+times (often mid-manoeuvre); false alarms on no-drop flights of the same cases, on payload
+pick-ups (must read "change of dynamics"), on every public log in ../shared/refdata/logs; and
+the event-based path (logged release) against the truth.
+
+Per case: flights; eligible = flights whose drop is measurable, i.e. on some channel the
+event-based pre/post fits at the true time differ in T by more than 3x the wider of the two
+95 % interval widths; det = payload drops reported among the eligible; |err| median/max of
+the reported time; cover = reported 95 % interval containing the true time among the
+detections; false = reports on the no-drop flights of the case. Flights are made by
+mavid.bench.detect_flights; the pool runs `--jobs` processes (default 2).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import tempfile
+import time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import numpy as np
+
+HELP = "silent drop detection: rate, time error, interval coverage, false alarms"
+
+
+def _refdata() -> Path:
+    """../shared/refdata/logs beside the checkout (or any parent's shared/refdata/logs)."""
+    for up in Path(__file__).resolve().parents:
+        if (up / "shared" / "refdata" / "logs").is_dir():
+            return up / "shared" / "refdata" / "logs"
+    return Path("shared/refdata/logs")
+
+
+REFDATA = _refdata()
+LOG_SUFFIXES = (".tlog", ".bin", ".ulg", ".px4log")
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--flights", type=int, default=30,
+                        help="drop flights per case (default 30; no-drop: max(10, N/3) per case)")
+    parser.add_argument("--jobs", type=int, default=2, help="worker processes (default 2)")
+    parser.add_argument("--duration", type=float, default=120.0, help="flight length [s]")
+    parser.add_argument("--seed", type=int, default=0, help="first seed")
+    parser.add_argument("--refdata", default=str(REFDATA), help="folder of real logs")
+    parser.add_argument("--json", action="store_true", help="one JSON object on stdout")
+
+
+def _eligible(log, chans, t_true: float) -> bool:
+    from mavid.drop import analyse_drop
+
+    a = analyse_drop(log, chans, t_drop=t_true)
+    for c in a.channels if a is not None else []:
+        if not c.ok:
+            continue
+        w = max(c.pre.T_ci[1] - c.pre.T_ci[0], c.post.T_ci[1] - c.post.T_ci[0])
+        if math.isfinite(w) and abs(c.post.T - c.pre.T) > 3.0 * w:
+            return True
+    return False
+
+
+def run_flight(job: tuple) -> dict:
+    """One flight: fly, analyse, score (runs in a worker process)."""
+    from mavid.bench.detect_flights import FlightSpec, fly
+    from mavid.channels import extract_channels
+    from mavid.drop import analyse_drop
+    from mavid.logs import load
+
+    inputs, gusts, event, t_event, duration, seed, folder = job
+    spec = FlightSpec(inputs, gusts, event, t_event, duration, seed)
+    path = Path(folder) / f"{inputs}-{int(gusts)}-{event}-{seed}.tlog"
+    truth = fly(spec, path)
+    log = load(path)
+    chans = extract_channels(log)
+    tic = time.perf_counter()
+    a = analyse_drop(log, chans)
+    out = {"inputs": inputs, "gusts": gusts, "event": event, "seed": seed,
+           "t_true": truth["event"]["time"], "mid": truth["event"]["mid_manoeuvre"],
+           "reported": a is not None, "kind": None if a is None else a.kind,
+           "t": None if a is None else a.t, "seconds": time.perf_counter() - tic}
+    if a is not None and a.detection is not None:
+        out["interval"] = list(a.detection.interval)
+    if event == "drop":
+        out["eligible"] = _eligible(log, chans, t_event)
+    path.unlink()
+    Path(str(path) + ".truth.json").unlink(missing_ok=True)
+    return out
+
+
+def run_event(job: tuple) -> dict:
+    """A logged release (DO_GRIPPER in the log): the event path's time against the truth."""
+    import sitl
+    from mavid.channels import extract_channels
+    from mavid.drop import analyse_drop
+    from mavid.logs import load
+
+    seed, t_drop, folder = job
+    path = Path(folder) / f"event-{seed}.tlog"
+    truth = sitl.record("payload-drop", seed=seed, path=path, drop_time=t_drop)
+    log = load(path)
+    a = analyse_drop(log, extract_channels(log))
+    path.unlink()
+    Path(str(path) + ".truth.json").unlink(missing_ok=True)
+    return {"t_true": truth["drop"]["time"], "t": None if a is None else a.t,
+            "source": None if a is None else a.source}
+
+
+def run_real(path: str) -> dict:
+    from mavid.channels import extract_channels
+    from mavid.drop import analyse_drop
+    from mavid.errors import MavidError
+    from mavid.logs import load
+
+    try:
+        log = load(path)
+        a = analyse_drop(log, extract_channels(log))
+    except MavidError as exc:
+        return {"file": Path(path).name, "error": str(exc)}
+    return {"file": Path(path).name, "reported": a is not None,
+            "kind": None if a is None else a.kind, "t": None if a is None else a.t}
+
+
+def jobs(n: int, duration: float, seed0: int, folder: str) -> list[tuple]:
+    from mavid.bench.detect_flights import INPUTS
+
+    out = []
+    n_none = max(10, n // 3)
+    for inputs in INPUTS:
+        for gusts in (False, True):
+            for k in range(n):
+                rng = np.random.default_rng([seed0 + k, 7])
+                t_ev = float(rng.uniform(0.3 * duration, 0.75 * duration))
+                out.append((inputs, gusts, "drop", t_ev, duration, seed0 + k, folder))
+            for k in range(n_none):
+                out.append((inputs, gusts, "none", 0.0, duration, seed0 + 500 + k, folder))
+            rng = np.random.default_rng([seed0, 9])
+            out.append((inputs, gusts, "pickup", float(rng.uniform(0.4, 0.6) * duration),
+                        duration, seed0 + 900, folder))
+    return out
+
+
+def summarise(rows: list[dict]) -> list[dict]:
+    """One summary per case (inputs x gusts)."""
+    out = []
+    for inputs in dict.fromkeys(r["inputs"] for r in rows):
+        for gusts in (False, True):
+            case = [r for r in rows if r["inputs"] == inputs and r["gusts"] == gusts]
+            drops = [r for r in case if r["event"] == "drop"]
+            elig = [r for r in drops if r["eligible"]]
+            det = [r for r in drops if r["reported"] and r["kind"] == "payload drop"]
+            det_e = [r for r in elig if r["reported"] and r["kind"] == "payload drop"]
+            err = [abs(r["t"] - r["t_true"]) for r in det]
+            cover = [r["interval"][0] - 1e-6 <= r["t_true"] <= r["interval"][1] + 1e-6
+                     for r in det if "interval" in r]
+            none = [r for r in case if r["event"] == "none"]
+            pick = [r for r in case if r["event"] == "pickup"]
+            out.append({
+                "inputs": inputs, "gusts": gusts, "flights": len(drops),
+                "mid_manoeuvre": sum(r["mid"] for r in drops), "eligible": len(elig),
+                "detected_eligible": len(det_e), "detected": len(det),
+                "rate_eligible": len(det_e) / len(elig) if elig else None,
+                "err_median": float(np.median(err)) if err else None,
+                "err_max": float(np.max(err)) if err else None,
+                "coverage": float(np.mean(cover)) if cover else None,
+                "no_drop_flights": len(none), "false_alarms": sum(r["reported"] for r in none),
+                "pickups": len(pick),
+                "pickup_as_drop": sum(r["kind"] == "payload drop" for r in pick),
+                "pickup_as_change": sum(r["kind"] == "change of dynamics" for r in pick)})
+    return out
+
+
+def _f(x: float | None, fmt: str) -> str:
+    if x is None:
+        width = "".join(ch for ch in fmt.split(".")[0] if ch.isdigit())
+        return "-".rjust(int(width)) if width else "-"
+    return format(x, fmt)
+
+
+def table(summary: list[dict], events: list[dict], real: list[dict]) -> str:
+    lines = ["case          flights elig  det/elig  rate  |err| med/max s  cover  false/no-drop",
+             "-" * 79]
+    for s in summary:
+        case = f"{s['inputs']}{' gusts' if s['gusts'] else ' calm'}"
+        lines.append(f"{case:13s} {s['flights']:7d} {s['eligible']:4d} "
+                     f"{s['detected_eligible']:4d}/{s['eligible']:<4d} "
+                     f"{_f(s['rate_eligible'], '5.0%')} "
+                     f"{_f(s['err_median'], '7.2f')}/{_f(s['err_max'], '<6.2f')} "
+                     f"{_f(s['coverage'], '6.0%')} {s['false_alarms']:5d}/{s['no_drop_flights']}")
+    lines.append("-" * 79)
+    pk = [(s["pickup_as_drop"], s["pickup_as_change"], s["pickups"]) for s in summary]
+    lines.append(f"payload pick-ups: {sum(p[2] for p in pk)} flights, reported as drop "
+                 f"{sum(p[0] for p in pk)}, as change of dynamics {sum(p[1] for p in pk)}")
+    errs = [abs(e["t"] - e["t_true"]) for e in events if e["t"] is not None]
+    lines.append(f"event path (DO_GRIPPER logged): {len(events)} flights, "
+                 f"|t - truth| max {_f(max(errs) if errs else None, '.3f')} s "
+                 f"(limit 0.05), found {sum(e['source'] == 'event' for e in events)}")
+    bad = [r["file"] for r in real if r.get("reported")]
+    lines.append(f"real logs: {len(real)}, reports {len(bad)}"
+                 + (f" ({', '.join(bad)})" if bad else "")
+                 + "".join(f"\n  {r['file']}: error {r['error'][:60]}" for r in real
+                           if "error" in r))
+    return "\n".join(lines)
+
+
+def run(args: argparse.Namespace) -> int:
+    tic = time.perf_counter()
+    real_paths = sorted(str(p) for p in Path(args.refdata).glob("*")
+                        if p.suffix.lower() in LOG_SUFFIXES) if Path(args.refdata).is_dir() else []
+    with tempfile.TemporaryDirectory(prefix="mavid-bench-detect-") as folder:
+        todo = jobs(args.flights, args.duration, args.seed, folder)
+        ev_jobs = [(args.seed + k, float(np.random.default_rng([k, 3]).uniform(60, 120)), folder)
+                   for k in range(5)]
+        rows, events, real = [], [], []
+        with ProcessPoolExecutor(max_workers=max(1, args.jobs)) as pool:
+            for i, r in enumerate(pool.map(run_flight, todo, chunksize=1), 1):
+                rows.append(r)
+                if i % 10 == 0 or i == len(todo):
+                    print(f"  {i}/{len(todo)} flights ({time.perf_counter() - tic:.0f} s)",
+                          file=sys.stderr, flush=True)
+            events = list(pool.map(run_event, ev_jobs))
+            real = list(pool.map(run_real, real_paths))
+    summary = summarise(rows)
+    if args.json:
+        print(json.dumps({"summary": summary, "events": events, "real_logs": real,
+                          "flights": rows, "seconds": time.perf_counter() - tic}))
+    else:
+        print(f"mavid bench detect --flights {args.flights} ({args.duration:.0f} s flights, "
+              f"{time.perf_counter() - tic:.0f} s)")
+        print(table(summary, events, real))
+    return 0

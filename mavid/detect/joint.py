@@ -1,0 +1,136 @@
+"""One change time for all channels: add the channels' scans, place the change and say where
+the data allow it to be.
+
+A payload changes every axis at the same instant, so the joint log-likelihood ratio of a
+change at tau is the sum of the channels' LR(tau) (independent residuals after whitening).
+The change is declared when the joint maximum exceeds the threshold and enough channels
+support it on their own. Its uncertainty comes from inverting the likelihood ratio: the 95 %
+set of change times is {tau: LR(tau_hat) - LR(tau) <= 7.35}, with 7.35 the 95 % point of
+max_r (2 W(r) - |r|) (W a two-sided Brownian motion; Bai 1997, Hansen 2000: P(x) =
+(1 - exp(-x/2))^2). Where every channel's stick is still the joint LR is flat, so that set
+runs from the last manoeuvre the old model explains to the first one it does not; inside a
+manoeuvre it is as narrow as the data make it. The point estimate is the middle of the flat
+top around the maximum (the data cannot tell its points apart).
+
+A channel only contributes where it can see a change: its LR is counted at tau only when it
+has counted (excited) samples within `reach` s on both sides of tau, so a channel that was
+not flown around tau adds nothing there (and cannot move the estimate), while one with a
+short pause across tau still adds its plateau.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from mavid.detect.scan import ChangeProfile
+
+#: Joint LR above which a change is declared (calibrated on no-drop SITL flights in calm and
+#: gusty air, steps, chirps and mixed inputs: see `mavid bench detect`).
+DEFAULT_THRESHOLD = 60.0
+#: Channels that must support a change, and the channel LR at the change that counts as
+#: support (chi-square(4) at one tau: 99.9 % = 18.5).
+MIN_CHANNELS = 2
+CHANNEL_LEVEL = 18.5
+#: 95 % point of the break-date LR (see module docstring).
+INTERVAL_LR = -2.0 * math.log(1.0 - math.sqrt(0.95))
+#: Grid step [s] of the joint profile; LR tolerance of the flat top.
+GRID_STEP = 0.02
+FLAT = 0.5
+#: Longest pause [s] of a channel's excitation across which it still speaks about tau.
+REACH = 8.0
+
+
+@dataclass
+class Detection:
+    """Outcome of the search: `detected` when the joint peak `stat` exceeds `threshold` with
+    `support` channels backing it; t [s] is the change time, `interval` its 95 % set (hull)
+    [s]; `direction` per supporting channel T_after/T_before at t (a drop lowers T);
+    `profiles` the per-channel scans, `t_grid`/`joint` the summed profile."""
+
+    detected: bool
+    t: float
+    stat: float
+    threshold: float
+    profiles: dict[str, ChangeProfile] = field(default_factory=dict)
+    t_grid: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    joint: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    interval: tuple[float, float] = (math.nan, math.nan)
+    support: int = 0
+    direction: dict[str, float] = field(default_factory=dict)
+    t_coarse: float = math.nan  # the scan's time before placement (refine.py) [s]
+
+    def to_dict(self) -> dict:
+        def f(x: float) -> float | None:
+            return float(x) if math.isfinite(x) else None
+
+        return {"detected": self.detected, "t": f(self.t), "t_coarse": f(self.t_coarse),
+                "interval": [f(self.interval[0]), f(self.interval[1])],
+                "stat": self.stat, "threshold": self.threshold, "support": self.support,
+                "T_ratio": {n: f(r) for n, r in self.direction.items()},
+                "channels": {n: {"t_peak": f(p.peak[0]), "stat_peak": p.peak[1],
+                                 "stat_at_t": p.at(self.t) if math.isfinite(self.t) else None,
+                                 "samples_per_independent": p.corr}
+                             for n, p in self.profiles.items()}}
+
+
+def seen(p: ChangeProfile, grid: np.ndarray, reach: float = REACH) -> np.ndarray:
+    """True at grid times with counted samples of p within `reach` s before and after."""
+    te = p.t[p.excited]
+    if te.size == 0:
+        return np.zeros(grid.size, bool)
+    i = np.searchsorted(te, grid)
+    before = (i > 0) & (grid - te[np.maximum(i - 1, 0)] <= reach)
+    after = (i < te.size) & (te[np.minimum(i, te.size - 1)] - grid <= reach)
+    return before & after
+
+
+def contributions(profiles: list[ChangeProfile], grid: np.ndarray,
+                  reach: float = REACH) -> np.ndarray:
+    """[channels x grid] LR of each profile where it can see a change, else 0."""
+    out = np.zeros((len(profiles), grid.size))
+    for k, p in enumerate(profiles):
+        inside = (grid >= p.t[0]) & (grid <= p.t[-1]) & seen(p, grid, reach)
+        out[k, inside] = np.interp(grid[inside], p.t, p.stat)
+    return out
+
+
+def _run(mask: np.ndarray, i: int) -> tuple[int, int]:
+    a = e = i
+    while a > 0 and mask[a - 1]:
+        a -= 1
+    while e < mask.size - 1 and mask[e + 1]:
+        e += 1
+    return a, e
+
+
+def detect_change(profiles: list[ChangeProfile], threshold: float = DEFAULT_THRESHOLD,
+                  step: float = GRID_STEP, min_channels: int = MIN_CHANNELS,
+                  reach: float = REACH) -> Detection:
+    """Add the channels' profiles on a common grid, take the maximum, invert the LR for the
+    interval and count the supporting channels (module docstring)."""
+    profiles = [p for p in profiles if p.t.size]
+    by_name = {p.name: p for p in profiles}
+    if not profiles:
+        return Detection(False, math.nan, 0.0, threshold, by_name)
+    lo = min(float(p.t[0]) for p in profiles)
+    hi = max(float(p.t[-1]) for p in profiles)
+    grid = np.arange(lo, hi + step / 2, step)
+    per = contributions(profiles, grid, reach)
+    joint = per.sum(axis=0)
+    i = int(np.argmax(joint))
+    peak = float(joint[i])
+    a, e = _run(joint >= peak - FLAT, i)
+    t_hat = float(0.5 * (grid[a] + grid[e]))
+    inside = np.flatnonzero(joint >= peak - INTERVAL_LR)
+    j = int(np.clip(np.searchsorted(grid, t_hat), 0, grid.size - 1))
+    direction, support = {}, 0
+    for k, p in enumerate(profiles):
+        if per[k, j] >= CHANNEL_LEVEL:
+            support += 1
+            direction[p.name] = p.T_ratio(t_hat)
+    return Detection(peak > threshold and support >= min_channels, t_hat, peak, threshold,
+                     by_name, grid, joint, (float(grid[inside[0]]), float(grid[inside[-1]])),
+                     support, direction)

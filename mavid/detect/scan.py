@@ -1,0 +1,190 @@
+"""Offline change scan: where could one channel's dynamics have changed, and how strongly do
+its data say so.
+
+The statistic works on the state-variable-filter regression the estimators use: with
+F(s) = 1/(s/lam+1)^2,
+
+    F y = -T^2 s^2F y - 2 T zeta sF y + k F u(t - delay) + bias        (equation error e)
+
+Gusts (a disturbance at the plant input) and model mismatch make e strongly coloured, and a
+likelihood ratio that treats coloured residuals as white finds "changes" wherever the
+disturbance happens to be large. So the regression is whitened first (generalised least
+squares with an autoregressive noise model): an AR(p) model of the single-model residuals,
+p chosen by BIC, gives the prediction-error filter L(q), and every column and the target
+are filtered by it. On the whitened data, for every candidate split time tau (every sample),
+least squares on each side from cumulative sums (O(1) per tau after one O(N) pass) and
+
+    LR(tau) = n * log(RSS_all / (RSS_pre(tau) + RSS_post(tau))),
+
+n the number of samples that count (excited and valid). Under "no change" LR(tau) is about
+chi-square with 4 degrees of freedom at each tau.
+
+Where the channel's stick is still its samples do not count, so LR is constant across such a
+stretch: a change there cannot be placed inside it, and the scan says so (a plateau between
+the last manoeuvre the old model explains and the first it does not) rather than guessing.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from mavid.identify.svf import Prefilter
+from mavid.segments import DEFAULT_THRESHOLD as EXCITE_STD
+from mavid.segments import DEFAULT_WINDOW as EXCITE_WINDOW
+from mavid.segments import rolling_std
+
+#: Least excited time [s] on each side of a candidate split: the sides' models must be
+#: estimable (a few seconds of a slow sweep's start are not).
+MIN_SIDE = 6.0
+#: Longest residual correlation [s] the long-run variance accounts for.
+MAX_LAG = 2.0
+
+
+@dataclass
+class ChangeProfile:
+    """LR(tau) of one channel at candidate split times t [s] (see module docstring).
+
+    n_eff: samples that count; order: the whitening AR order; T_pre/T_post [s]: the
+    equation-error T of the two sides at each tau (NaN where T^2 <= 0), for the direction of
+    the change; excited: candidate times lying inside excited data (a peak can only be there).
+    """
+
+    name: str
+    t: np.ndarray
+    stat: np.ndarray
+    n_eff: float
+    corr: float = 1.0
+    T_pre: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    T_post: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    excited: np.ndarray = field(default_factory=lambda: np.zeros(0, bool))
+
+    @property
+    def peak(self) -> tuple[float, float]:
+        """(time [s], LR) of the maximum; (nan, 0) for an empty profile."""
+        if self.stat.size == 0:
+            return math.nan, 0.0
+        i = int(np.argmax(self.stat))
+        return float(self.t[i]), float(self.stat[i])
+
+    def at(self, tau: float) -> float:
+        """LR at tau [s] (linear between candidates, 0 outside the scanned range)."""
+        if self.t.size == 0 or not (self.t[0] <= tau <= self.t[-1]):
+            return 0.0
+        return float(np.interp(tau, self.t, self.stat))
+
+    def T_ratio(self, tau: float) -> float:
+        """T_post / T_pre of the split at tau (NaN if either side has no positive T^2)."""
+        if self.t.size == 0:
+            return math.nan
+        i = int(np.clip(np.searchsorted(self.t, tau), 0, self.t.size - 1))
+        return float(self.T_post[i] / self.T_pre[i])
+
+
+def excited_mask(u: np.ndarray, dt: float, valid: np.ndarray | None = None,
+                 threshold: float = EXCITE_STD, window: float = EXCITE_WINDOW) -> np.ndarray:
+    """True where the stick's rolling std over `window` s exceeds `threshold` (stick units)."""
+    n = max(int(round(window / dt)), 2)
+    m = rolling_std(u, n, valid) > threshold
+    return m if valid is None else m & valid
+
+
+def regressors(u: np.ndarray, y: np.ndarray, dt: float, bandwidth: float,
+               delay: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """(Phi [N x 4], F y [N]) of the filtered equation error, columns scaled to O(1):
+    [-s^2F y / lam^2, -sF y / lam, F u(t - delay), F 1] (so theta = [T^2 lam^2, 2 T zeta lam,
+    k, bias])."""
+    lam = bandwidth
+    pf = Prefilter.critically_damped(lam, dt)
+    y0, u0 = float(np.mean(y)), float(np.mean(u))
+    fy, sfy, s2fy = pf.foh(np.asarray(y, float) - y0)
+    fu, _ = pf.zoh(np.asarray(u, float) - u0, 0, u.size, delay)
+    f1 = pf.step(u.size)
+    phi = np.column_stack([-s2fy / lam**2, -sfy / lam, fu, f1])
+    return phi, fy
+
+
+def _cumulative(phi: np.ndarray, z: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Prefix sums (length N+1) of w phi phi^T, w phi z, w z^2 and w."""
+    wp = phi * w[:, None]
+    outer = wp[:, :, None] * phi[:, None, :]
+    zero = np.zeros((1, 4, 4))
+    A = np.concatenate([zero, np.cumsum(outer, axis=0)])
+    b = np.concatenate([np.zeros((1, 4)), np.cumsum(wp * z[:, None], axis=0)])
+    c = np.concatenate([[0.0], np.cumsum(w * z * z)])
+    n = np.concatenate([[0.0], np.cumsum(w)])
+    return A, b, c, n
+
+
+def _solve(A: np.ndarray, b: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(theta, RSS) of least squares for stacked normal equations (A theta = b)."""
+    scale = np.maximum(np.einsum("...ii->...i", A).max(axis=-1), 1e-300)
+    ridge = 1e-10 * scale[..., None, None] * np.eye(4)
+    th = np.linalg.solve(A + ridge, b[..., None])[..., 0]
+    return th, np.maximum(c - np.einsum("...i,...i->...", th, b), 0.0)
+
+
+def long_run_factor(phi: np.ndarray, e: np.ndarray, w: np.ndarray, max_lag: int) -> float:
+    """How many samples make one independent one for this regression: the ratio of the
+    long-run (Bartlett-weighted, lags <= max_lag) to the plain variance of the normalised
+    scores A^-1/2 phi_t e_t, averaged over the parameters (>= 1)."""
+    m = w > 0
+    A = (phi[m].T @ phi[m]) / max(int(m.sum()), 1)
+    try:
+        Li = np.linalg.inv(np.linalg.cholesky(A + 1e-12 * np.trace(A) * np.eye(4)))
+    except np.linalg.LinAlgError:
+        return 1.0
+    g = np.where(m[:, None], (phi @ Li.T) * e[:, None], 0.0)
+    n = g.shape[0]
+    nfft = 1 << int(math.ceil(math.log2(2 * n)))
+    spec = np.fft.rfft(g, nfft, axis=0)
+    acov = np.fft.irfft(np.abs(spec) ** 2, nfft, axis=0)[: max_lag + 1].sum(axis=1)
+    if not acov[0] > 0:
+        return 1.0
+    k = np.arange(1, max_lag + 1)
+    lr = acov[0] + 2.0 * float(np.sum((1.0 - k / (max_lag + 1)) * acov[1:]))
+    return max(1.0, lr / float(acov[0]))
+
+
+def change_profile(t: np.ndarray, u: np.ndarray, y: np.ndarray, *, bandwidth: float,
+                   delay: float = 0.0, valid: np.ndarray | None = None,
+                   weights: np.ndarray | None = None, min_side: float = MIN_SIDE,
+                   name: str = "channel") -> ChangeProfile:
+    """LR(tau) of one channel over uniformly sampled t [s], stick u, response y.
+
+    bandwidth [rad/s]: SVF lam, near 1/T; delay [s]: the stick-to-response delay (from a batch
+    fit); weights: which samples count (default: excited and valid, see excited_mask);
+    min_side [s]: least counted time on each side.
+    """
+    t = np.asarray(t, float)
+    n = t.size
+    if n < 10:
+        return ChangeProfile(name, t[:0], np.zeros(0), 0.0)
+    dt = float((t[-1] - t[0]) / (n - 1))
+    if weights is None:
+        weights = excited_mask(u, dt, valid)
+    w = np.asarray(weights, float).copy()
+    if valid is not None:
+        w *= np.asarray(valid, bool)
+    w[: int(math.ceil(6.0 / (bandwidth * dt)))] = 0.0  # filter start-up
+    phi, z = regressors(u, y, dt, bandwidth, delay)
+    A, b, c, cnt = _cumulative(phi, z, w)
+    need = min_side / dt
+    idx = np.arange(1, n)
+    idx = idx[(cnt[idx] >= need) & (cnt[n] - cnt[idx] >= need)]
+    th0, rss0 = _solve(A[n], b[n], c[n])
+    corr = long_run_factor(phi, z - phi @ th0, w, max(1, int(round(MAX_LAG / dt))))
+    n_eff = float(cnt[n]) / corr
+    if idx.size == 0:
+        return ChangeProfile(name, t[:0], np.zeros(0), n_eff, corr)
+    th_pre, pre = _solve(A[idx], b[idx], c[idx])
+    th_post, post = _solve(A[n] - A[idx], b[n] - b[idx], c[n] - c[idx])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        stat = n_eff * np.log(float(rss0) / np.maximum(pre + post, 1e-300))
+        t_pre = np.sqrt(np.where(th_pre[:, 0] > 0, th_pre[:, 0], np.nan)) / bandwidth
+        t_post = np.sqrt(np.where(th_post[:, 0] > 0, th_post[:, 0], np.nan)) / bandwidth
+    stat = np.where(np.isfinite(stat), np.maximum(stat, 0.0), 0.0)
+    # candidate i splits samples [0, i) | [i, n): t[i] is the first sample of the new model
+    return ChangeProfile(name, t[idx], stat, n_eff, corr, t_pre, t_post, w[idx] > 0)
