@@ -52,6 +52,8 @@ class ChannelResult:
     n_identified: int = 0
     n_agree: int = 0
     warnings: list[str] = field(default_factory=list)
+    frequency: dict | None = None  # mavid.frequency.channel: measured response vs the model
+    response: object = field(default=None, repr=False)  # its FrequencyResponse (plots)
 
     def to_dict(self) -> dict:
         if self.result is None:
@@ -71,6 +73,8 @@ class ChannelResult:
         d["dt"] = ch.dt if ch is not None else None
         d["segments"] = {"found": self.n_segments, "identified": self.n_identified,
                          "agree": self.n_agree}
+        if self.frequency is not None:
+            d["frequency"] = self.frequency
         return d
 
 
@@ -96,6 +100,7 @@ class AnalysisReport:
             "duration": self.duration,
             "sysid": self.log.sysid,
             "vehicle_type": self.log.vehicle_type,
+            **_identity(self.log),
             "method": self.method,
             "parse": self.log.stats.summary(),
             "parse_notes": list(self.log.stats.notes),
@@ -104,6 +109,15 @@ class AnalysisReport:
         }
         d.update(self.sections)
         return json_safe(d)
+
+
+def _identity(log: FlightLog) -> dict:
+    """The board's unique id and where it came from (None when the log has none)."""
+    from mavid.logs.identity import board_uid
+
+    uid = board_uid(log)
+    return {"vehicle_uid": uid[0] if uid else None,
+            "vehicle_uid_source": uid[1] if uid else None}
 
 
 def add_section(report: AnalysisReport, name: str, value: object) -> None:
@@ -135,7 +149,7 @@ def log_duration(log: FlightLog) -> float:
 def analyze_log(path: str | Path, *, channels: list[str] | None = None, t0: float | None = None,
                 t1: float | None = None, sysid: int | None = None, method: str = "default",
                 progress: bool = False, log: FlightLog | None = None,
-                drop: bool = True) -> AnalysisReport:
+                drop: bool = True, frequency: bool = True) -> AnalysisReport:
     """Load (unless `log` is given), extract channels, identify each, and (drop=True) report
     the payload drop; never raises for a channel that cannot be identified (its
     ChannelResult carries the reason)."""
@@ -150,6 +164,10 @@ def analyze_log(path: str | Path, *, channels: list[str] | None = None, t0: floa
     t_id = time.perf_counter() - tic - t_load - t_chan
     report = AnalysisReport(str(path), log.format, log_duration(log), log, results, method,
                             {"load": t_load, "channels": t_chan, "identify": t_id})
+    if frequency:  # the model checked against the measured frequency response (issue 16)
+        from mavid.frequency.channel import attach_frequency
+
+        attach_frequency(report)
     if drop:
         attach_drop(report, chans, method)
     return report

@@ -85,16 +85,21 @@ class Autopilot:
     """One simulated vehicle. `seed` fixes the pilot, its programme and the sensor noise."""
 
     def __init__(self, sc: Scenario, seed: int = 0, sysid: int = 1, compid: int = 1,
-                 start_time: float | None = None, pilot: str | None = None):
+                 start_time: float | None = None, pilot: str | None = None,
+                 uid: int | None = None):
         if not (1 <= sysid <= 255 and 0 <= compid <= 255):
             raise DataError(f"sysid must be 1..255 and compid 0..255 (got {sysid}, {compid})")
+        if uid is not None and not 0 < uid < 1 << 64:
+            raise DataError(f"board uid must be 1..2^64-1 (got {uid})")
+        # the board's unique id in AUTOPILOT_VERSION.uid: default "SITL" + sysid
+        self.uid = uid if uid is not None else (0x5349544C << 24) | sysid
         self.sc = sc
         self.seed = seed
         self.sysid = sysid
         self.compid = compid
         self.start_time = sc.start_time if start_time is None else float(start_time)
         rng = np.random.default_rng(seed)
-        self.dyn = Dynamics(sc)
+        self.dyn = Dynamics(sc, seed)
         self.dt = sc.dt
         self.pilot_every = max(1, int(round(1.0 / (sc.pilot.rate * sc.dt))))
         mode = pilot or sc.pilot.mode
@@ -468,7 +473,7 @@ class Autopilot:
             0, 0)
 
     def m_autopilot_version(self):
-        uid = (0x5349544C << 24) | self.sysid  # "SITL" + sysid
+        uid = self.uid
         return mav.MAVLink_autopilot_version_message(
             CAPABILITIES, FW_VERSION, 0, 0, 0, b"mavidsim", b"\0" * 8, b"\0" * 8, 0x1209,
             0x5741, uid & 0xFFFFFFFFFFFFFFFF, [0] * 18)
@@ -710,6 +715,8 @@ class Autopilot:
             pre, post = d.models[name]
             rc = int(self.params.value(RCMAP[spec.axis]))
             bias = sc.hold_alt if name == "altitude" else 0.0
+            if d.wind is not None:  # the mean wind's force: y = F / stiffness at rest
+                bias += pre.k * float(d.wind.mean[CHANNELS.index(name)])
 
             def desc(m, sign=spec.sign, bias=bias):
                 return {"T": m.T, "zeta": m.zeta, "k": m.k * sign, "delay": m.delay,
@@ -721,6 +728,7 @@ class Autopilot:
                 "input": f"u = (RC_CHANNELS.chan{rc}_raw - 1500) / 500 (stick -1..1)",
                 "output": OUTPUT_FIELD[name],
                 "noise_std": spec.noise,
+                "actuator_lag": spec.lag,
                 "physical": {"inertia": spec.inertia, "damping": spec.damping,
                              "stiffness": spec.stiffness, "effectiveness": spec.effectiveness,
                              "arm": (spec.arm if spec.arm is not None else d.payload_arm)
@@ -733,7 +741,7 @@ class Autopilot:
         truth = {
             "format": "mavid-sitl-truth/1",
             "scenario": sc.name, "scenario_source": sc.source, "seed": self.seed,
-            "sysid": self.sysid, "compid": self.compid,
+            "sysid": self.sysid, "compid": self.compid, "uid": f"{self.uid:016x}",
             "start_time_unix": self.start_time, "duration": self.t, "dt": self.dt,
             "pilot": {"mode": self.pilot_mode, "rate_hz": 1.0 / (self.pilot_every * self.dt)},
             "drop": {"time": d.release_time, "scheduled_time": sc.drop_time,
@@ -745,9 +753,12 @@ class Autopilot:
             "events": self.events,
             "streams_hz": {k: (1.0 / v if v > 0 else 0.0) for k, v in self.interval.items()},
         }
+        if d.wind is not None:
+            truth["wind"] = d.wind.truth()
         if isinstance(pil, StepPilot):
             truth["pilot"]["operator"] = dict(pil.operator_params.__dict__)
             truth["pilot"]["references"] = pil.references()
-            truth["pilot"]["segments"] = [{"channel": g.channel, "t0": g.t0, "t1": g.t1}
-                                          for g in pil.segments]
+            truth["pilot"]["segments"] = [{"channel": g.channel, "t0": g.t0, "t1": g.t1,
+                                           "kind": g.kind} for g in pil.segments]
+            truth["pilot"]["excitations"] = pil.excitations()
         return truth
