@@ -32,5 +32,10 @@ def test_demo_silent_drop_is_detected(tmp_path, capsys):
     capsys.readouterr()
     rep = json.loads((out / "report.json").read_text())
     assert rep["drop"]["source"] == "detected"
-    assert abs(rep["drop"]["t"] - rep["truth"]["drop_time"]) < 1.0
+    # the bundled pilot releases while no stick moves (between two channels' manoeuvres): the
+    # data bound the drop to the pause, and the reported 95 % interval must contain it
+    lo, hi = rep["drop"]["detection"]["interval"]
+    assert lo <= rep["truth"]["drop_time"] <= hi and hi - lo < 10.0
+    assert lo <= rep["drop"]["t"] <= hi
+    assert rep["drop"]["kind"] == "payload drop"
     assert not (out / "drop.png").exists()

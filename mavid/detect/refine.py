@@ -86,7 +86,8 @@ def _corr(a: np.ndarray, h: np.ndarray) -> np.ndarray:
 def switched_costs(t: np.ndarray, u: np.ndarray, y: np.ndarray, m: np.ndarray,
                    pre: SecondOrder, post: SecondOrder, i0: int, i1: int, w0: int
                    ) -> tuple[np.ndarray, np.ndarray]:
-    """(cost[i] for a switch at sample i in [w0, i1), residuals of the best split): the sum
+    """(cost[i] for a switch at sample i in [w0, i1), per sample the smaller of the two
+    models' residuals (0 where not counted)): the sum
     over counted samples m of [w0, i1) of the squared output error of pre until i, post from
     i; simulated from sample i0 (< w0) at the measured state."""
     dt = float((t[-1] - t[0]) / (t.size - 1))
@@ -111,11 +112,13 @@ def switched_costs(t: np.ndarray, u: np.ndarray, y: np.ndarray, m: np.ndarray,
     d0, d1 = dx[:, 0], dx[:, 1]
     post_c = suf - 2 * (d0 * g0 + d1 * g1) + d0 * d0 * q00 + 2 * d0 * d1 * q01 + d1 * d1 * q11
     cost = pre_c + post_c
-    return cost[w0 - i0:], np.where(seg_m > 0, np.minimum(np.abs(ra), np.abs(rb)), 0.0)
+    best = np.where(np.abs(ra) <= np.abs(rb), ra, rb)
+    return cost[w0 - i0:], np.where(seg_m > 0, best, 0.0)
 
 
 def long_run(r: np.ndarray, max_lag: int) -> float:
     """Integrated (Bartlett-weighted) autocorrelation of residuals r, lags <= max_lag (>= 1)."""
+    r = np.where(r != 0, r - np.mean(r[r != 0]), 0.0) if np.any(r) else r
     n = r.size
     if n < 4 * max_lag or not np.any(r):
         return 1.0
@@ -154,11 +157,12 @@ def refine_change(data: list[ChannelData], lo: float, hi: float,
                   step: float = 0.02) -> Placement | None:
     """Place a change the scan bounded to [lo, hi] [s] (module docstring); None when no
     channel has trustworthy-enough side fits around the window."""
-    from mavid.detect.joint import FLAT, INTERVAL_LR
+    from mavid.detect.joint import INTERVAL_LR
 
     taus = np.arange(lo, hi + step / 2, step)
     total = np.zeros(taus.size)
     fits_by = {}
+    dt_max = step
     for d in data:
         fits = _side_fits(d, lo, hi)
         if fits is None:
@@ -173,17 +177,22 @@ def refine_change(data: list[ChannelData], lo: float, hi: float,
         s2 = float(np.mean([f.residual_rms**2 for f in fits]))
         dt = float(d.t[1] - d.t[0])
         scale = max(s2, 1e-12) * long_run(res, max(1, int(round(MAX_LAG / dt))))
-        total += np.interp(taus, d.t[w0:i1], cost) / scale
+        # a switch at sample i covers every change time in (t[i-1], t[i]]
+        j = np.clip(np.searchsorted(d.t[w0:i1], taus - 1e-9), 0, cost.size - 1)
+        total += cost[j] / scale
         fits_by[d.name] = (fits[0], fits[1])
+        dt_max = max(dt_max, dt)
     if not fits_by:
         return None
     total -= total.min()
     gain = float(min(total[0], total[-1]))
-    i = int(np.argmin(total))
-    flat = np.flatnonzero(total <= FLAT)
     near = np.flatnonzero(total <= INTERVAL_LR)
-    t_hat = float(0.5 * (taus[flat[0]] + taus[flat[-1]])) if flat.size else float(taus[i])
-    if not (taus[near[0]] <= t_hat <= taus[near[-1]]):
-        t_hat = float(taus[i])
-    return Placement(taus, total, t_hat, float(taus[near[0]]), float(taus[near[-1]]), fits_by,
-                     gain)
+    # A change inside a sample interval is modelled by the switch at either end of it, and
+    # the samples' own time stamps are only good to a sample: one sample more each side.
+    lo_t, hi_t = float(taus[near[0]]) - dt_max, float(taus[near[-1]]) + dt_max
+    # Point estimate: the median of the likelihood over tau (flat prior), which is the middle
+    # of a flat stretch where the data cannot tell and the minimum where they can.
+    p = np.exp(-0.5 * total)
+    cdf = np.cumsum(p) / p.sum()
+    t_hat = float(np.clip(taus[int(np.searchsorted(cdf, 0.5))], lo_t, hi_t))
+    return Placement(taus, total, t_hat, lo_t, hi_t, fits_by, gain)
