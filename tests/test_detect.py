@@ -105,6 +105,7 @@ def test_online_detector_alarms_after_the_change_not_before():
     assert 60.0 < first.t_alarm < 70.0
     assert 55.0 < first.t_change <= first.t_alarm
     assert first.before.T > first.after.T  # the drop's direction: T falls
+    assert first.kind == "payload drop" and first.T_ratio < 1.0
     t, u, y = flight(3, None, duration=100.0)
     det.reset()
     assert not [a for a in (det.update(*s) for s in zip(t, u, y, strict=True)) if a]
@@ -194,3 +195,18 @@ def test_no_false_alarm_on_public_flight_logs():
         log = load(path)
         chans = extract_channels(log)
         assert analyse_drop(log, chans) is None, path.name
+
+
+def test_online_alarm_of_a_pick_up_reads_change_of_dynamics():
+    # T rises (POST -> PRE: a payload picked up): the alarm says it is not a drop
+    rng = np.random.default_rng(8)
+    dt, n, k = 0.02, 5000, 3000
+    u = steps(rng, n, dt)
+    y = POST.simulate(u, dt)
+    x0 = (y[k] - POST.bias, (y[k + 1] - y[k - 1]) / (2 * dt))
+    y = np.r_[y[:k], PRE.simulate(u[k:], dt, x0=x0, u_before=u[k - 1])] + rng.normal(0, 0.003, n)
+    det = OnlineChangeDetector(DetectorConfig(bandwidth=4.0, delay=0.06))
+    alarms = [a for a in (det.update(*s) for s in zip(np.arange(n) * dt, u, y, strict=True))
+              if a]
+    assert alarms and alarms[0].t_alarm > k * dt
+    assert alarms[0].kind == "change of dynamics" and alarms[0].T_ratio > 1.0

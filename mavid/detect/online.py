@@ -4,7 +4,11 @@ Two streaming estimators (`mavid.online.OnlineEstimator`) fed the same delayed-s
 a long-memory reference and a short-memory "recent" one. Per read-out (O(1), a 4x4 solve) the
 GLR of the recent data under the reference model against their own fit; an alarm after
 `persistence` s above the threshold, with the change time taken as the start of that
-excursion (the last time the statistic was below the lower threshold).
+excursion (the last time the statistic was below the lower threshold). The estimators only
+sum while the stick moves, so an unexcited channel neither raises nor lowers the statistic;
+an alarm carries the direction of the change (Alarm.kind: a drop lowers T). `mavid live`
+takes an alarm as the cue to run the offline search (mavid.drop.detect_drop) on its buffers,
+which places the change, bounds it and reads the physics over all channels.
 """
 
 from __future__ import annotations
@@ -43,6 +47,18 @@ class Alarm:
     stat: float
     before: object
     after: object
+
+    @property
+    def T_ratio(self) -> float:
+        """T after / before (NaN when either estimate has no T)."""
+        a, b = getattr(self.before, "T", math.nan), getattr(self.after, "T", math.nan)
+        return b / a if a > 0 and math.isfinite(b) else math.nan
+
+    @property
+    def kind(self) -> str:
+        """'payload drop' when T fell (less inertia or mass), else 'change of dynamics' (the
+        offline search, mavid.drop, gives the verdict over all channels)."""
+        return "payload drop" if self.T_ratio < 1.0 else "change of dynamics"
 
 
 class OnlineChangeDetector:
