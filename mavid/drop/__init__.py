@@ -10,12 +10,15 @@ mavid.drop.plots: the figures. Times are seconds since FlightLog.t0, like the ch
 """
 
 from mavid.drop.analysis import (
+    CHANGE_OF_DYNAMICS,
     GUARD,
+    PAYLOAD_DROP,
     ChannelShift,
     DropAnalysis,
     analyse_drop,
     compare,
     detect_drop,
+    drop_physics,
     drop_report,
     physical_reading,
 )
@@ -30,7 +33,7 @@ from mavid.drop.events import (
     payload_servos,
 )
 
-__all__ = ["EV_GRIPPER_RELEASE", "GUARD", "MAV_CMD_DO_GRIPPER", "MAV_CMD_DO_SET_SERVO",
-           "RELEASE_TEXT", "ChannelShift", "DropAnalysis", "DropEvent", "analyse_drop", "compare",
-           "detect_drop", "drop_report", "find_drop_event", "is_release", "payload_servos",
-           "physical_reading"]
+__all__ = ["CHANGE_OF_DYNAMICS", "EV_GRIPPER_RELEASE", "GUARD", "MAV_CMD_DO_GRIPPER",
+           "MAV_CMD_DO_SET_SERVO", "PAYLOAD_DROP", "RELEASE_TEXT", "ChannelShift", "DropAnalysis",
+           "DropEvent", "analyse_drop", "compare", "detect_drop", "drop_physics", "drop_report",
+           "find_drop_event", "is_release", "payload_servos", "physical_reading"]
