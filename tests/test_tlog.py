@@ -18,7 +18,8 @@ from mavid.bench import parse as bench_parse
 from mavid.bench.parse import TlogBuilder, compare, write_synthetic_tlog
 from mavid.errors import LogFormatError
 from mavid.logs.mavlink_dialect import load_dialect
-from mavid.logs.tlog import crc16_mcrf4xx, is_tlog, read_tlog, read_tlog_reference
+from mavid.logs.tlog import crc16_mcrf4xx, is_tlog, read_tlog
+from mavid.logs.tlog_reference import read_tlog_reference
 
 REF_TLOGS = sorted(REFDATA.glob("*.tlog")) if REFDATA.is_dir() else []
 BUG_TLOG = REFDATA / "ardusub_log_tools__pymavlink_bug_2023-04-18_11-03-34.tlog"

@@ -177,7 +177,8 @@ def run(args: argparse.Namespace) -> int:
     from rich.console import Console
     from rich.table import Table
 
-    from mavid.logs.tlog import read_tlog, read_tlog_reference
+    from mavid.logs.tlog import read_tlog
+    from mavid.logs.tlog_reference import read_tlog_reference
 
     console = Console()
     tmp = None

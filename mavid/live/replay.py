@@ -20,7 +20,7 @@ from mavid.live.extract import LiveExtractor
 from mavid.live.session import LiveSession
 from mavid.logs import load
 from mavid.logs.flightlog import FlightLog
-from mavid.logs.tlog import open_with_pymavlink
+from mavid.logs.tlog_reference import open_with_pymavlink
 
 
 def tlog_messages(path: str | Path) -> Iterator:
