@@ -7,16 +7,16 @@ drop detection -> the drop report.
             ...                      # "drop", "reboot" notices
     session.rows(); session.final_report()
 
-Channels follow mavid.channels (names, units, stick normalisation with RCn_MIN/TRIM/MAX and
-RCMAP_* from PARAM_VALUE when they arrived, else 1000/1500/2000 µs): roll/pitch [deg] and
-yaw_rate [deg/s] from ATTITUDE, altitude [m] and climb_rate [m/s] from GLOBAL_POSITION_INT
-(else LOCAL_POSITION_NED, else VFR_HUD), vx/vy [m/s] heading frame from LOCAL_POSITION_NED (else
-GLOBAL_POSITION_INT) and ATTITUDE.yaw. Time is the vehicle's time_boot_ms [s]; messages without
-it (VFR_HUD, MANUAL_CONTROL) take the latest vehicle time. The boot clock going back more than
-1 s is a reboot: estimators and buffers restart (a drop report already made is kept).
+Samples come from mavid.live.extract (the mapping `mavid analyze` uses: mavid.channels.mavlink,
+the vehicle rule of mavid.logs.vehicle; see there for the clock and the choice of sources).
+Messages before the vehicle's first HEARTBEAT are kept (PRELOCK) and taken once its system id
+is known. The boot clock going back more than 1 s is a reboot: estimators and buffers restart
+(a drop report already made is kept). The drop report's channels are built from the received
+samples exactly as analyze builds them (LiveExtractor.channel).
 
-Drop: a COMMAND_LONG/COMMAND_INT or accepted COMMAND_ACK of MAV_CMD_DO_GRIPPER (release) or a
-release STATUSTEXT on the link gives the time; otherwise an online alarm
+Drop: a release on the link (mavid.drop.is_release, the rule for logs: COMMAND_LONG/COMMAND_INT
+MAV_CMD_DO_GRIPPER release or DO_SET_SERVO on the payload servo, their accepted COMMAND_ACK, a
+release STATUSTEXT) gives the time; otherwise an online alarm
 (mavid.detect.OnlineChangeDetector) triggers the offline search over the buffered samples
 (mavid.drop.detect_drop), which confirms it and places it.
 """
