@@ -45,27 +45,41 @@ def build(prob: Problem, t: np.ndarray, x: np.ndarray, var: dict[str, float], me
 
 def quality_warnings(res: Identification) -> None:
     """The checks every method's result gets: negative damping, wide intervals, low fit."""
-    if res.zeta < 0:
-        res.warn(f"negative damping ratio zeta={res.zeta:.3g}: the identified model is unstable")
     dt = float(res.t[1] - res.t[0]) if res.t is not None and res.t.size > 1 else math.nan
-    if res.T < 2 * dt:
-        res.warn(f"T={res.T:.3g} s is shorter than two samples ({2 * dt:.3g} s): not "
-                 "resolvable at this sample rate")
-    if res.delay < -0.5 * dt:
-        res.warn(f"delay {res.delay:.3g} s is negative: the logged stick lags the response "
-                 "(timestamps skewed, or the input is sampled after the step)",
-                 untrustworthy=False)
-    for name, val, ci in (("T", res.T, res.T_ci), ("zeta", res.zeta, res.zeta_ci),
-                          ("k", res.k, res.k_ci)):
-        if ci is NAN_CI or not all(math.isfinite(c) for c in ci):
-            res.warn(f"{name}: confidence interval could not be computed (ill-conditioned)")
-        elif ci[1] - ci[0] <= 1e-9 * abs(val) and res.fit_percent < 99.9:
-            res.warn(f"{name}: 95 % interval is degenerate (zero width on inexact data)")
-        elif ci[1] - ci[0] > abs(val):
-            res.warn(f"{name}: 95 % interval [{ci[0]:.3g}, {ci[1]:.3g}] is wider than the "
-                     f"estimate {val:.3g}")
+    for message, untrustworthy in parameter_warnings(
+            res.T, res.zeta, res.k, res.T_ci, res.zeta_ci, res.k_ci, dt, res.delay,
+            exact=res.fit_percent >= 99.9):
+        res.warn(message, untrustworthy)
     if not math.isfinite(res.fit_percent):
         res.warn("fit % undefined: the response is constant")
     elif res.fit_percent < MIN_FIT_PERCENT:
         res.warn(f"fit {res.fit_percent:.1f} % is below {MIN_FIT_PERCENT:.0f} %: the second-order "
                  "model explains the response poorly")
+
+
+def parameter_warnings(T: float, zeta: float, k: float, T_ci: tuple[float, float],
+                       zeta_ci: tuple[float, float], k_ci: tuple[float, float], dt: float,
+                       delay: float = 0.0, exact: bool = False) -> list[tuple[str, bool]]:
+    """(message, untrustworthy) for parameters T [s], zeta, k with 95 % intervals, sampled
+    every dt [s]: the checks on the numbers alone (shared by the batch fits and `mavid live`)."""
+    out: list[tuple[str, bool]] = []
+    if zeta < 0:
+        out.append((f"negative damping ratio zeta={zeta:.3g}: the identified model is unstable",
+                    True))
+    if T < 2 * dt:
+        out.append((f"T={T:.3g} s is shorter than two samples ({2 * dt:.3g} s): not "
+                    "resolvable at this sample rate", True))
+    if delay < -0.5 * dt:
+        out.append((f"delay {delay:.3g} s is negative: the logged stick lags the response "
+                    "(timestamps skewed, or the input is sampled after the step)", False))
+    for name, val, ci in (("T", T, T_ci), ("zeta", zeta, zeta_ci), ("k", k, k_ci)):
+        if ci is NAN_CI or not all(math.isfinite(c) for c in ci):
+            out.append((f"{name}: confidence interval could not be computed (ill-conditioned)",
+                        True))
+        elif ci[1] - ci[0] <= 1e-9 * abs(val) and not exact:
+            out.append((f"{name}: 95 % interval is degenerate (zero width on inexact data)",
+                        True))
+        elif ci[1] - ci[0] > abs(val):
+            out.append((f"{name}: 95 % interval [{ci[0]:.3g}, {ci[1]:.3g}] is wider than the "
+                        f"estimate {val:.3g}", True))
+    return out
