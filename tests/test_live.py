@@ -61,7 +61,7 @@ def test_live_reports_the_drop_of_a_realtime_sitl(tmp_path):
     assert {"roll", "pitch"} <= tracked
     drops = [x for x in lines if x.get("event") == "drop"]
     assert drops, "the drop was not reported when it happened"
-    assert drops[0]["drop"]["source"] == "event"
+    assert drops[0]["source"] == "event" and drops[0]["drop"]["source"] == "event"
     final = lines[-1]
     assert final["event"] == "final"
     rep = final["drop"]
@@ -123,9 +123,13 @@ def test_session_survives_losses_outage_and_reboot():
     e2 = {r["name"]: r for r in s.rows()}["roll"]
     assert abs(e2["T"] - 0.25) / 0.25 < 0.1
     assert s.n_reboots == 0
-    # reboot: the boot clock restarts near zero -> everything resets
-    notes = s.handle(_pack(mav.MAVLink_attitude_message(500, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0), 1))
-    assert "reboot" in notes and s.n_reboots == 1
+    # reboot: the boot clock restarts near zero and stays there -> everything resets
+    events = []
+    for i in range(40):
+        att = mav.MAVLink_attitude_message(500 + 20 * i, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+        events += s.handle(_pack(att, i), wall=1000.0 + 0.02 * i)
+    assert [e["event"] for e in events] == ["reboot"] and s.n_reboots == 1
+    assert events[0]["t_before"] > 90 and events[0]["t_after"] < 2
     assert s.channels == {} or all(st.n <= 1 for st in s.channels.values())
     _feed(s, 1.0, 1500, 3, model)
     assert {r["name"]: r for r in s.rows()}["roll"]["state"] != "not identifiable"
@@ -148,7 +152,7 @@ def test_live_detects_a_silent_drop_of_a_realtime_sitl(tmp_path):
     lines, truth, _ = run_live_against_sitl(tmp_path, event=False)
     drops = [x for x in lines if x.get("event") == "drop"]
     assert drops, "no drop detected"
-    assert drops[0]["drop"]["source"] == "detected"
+    assert drops[0]["source"] == "detected"
     rep = lines[-1]["drop"]
     assert abs(rep["t"] - truth["drop"]["time"]) < 1.0
     by = {c["name"]: c for c in rep["channels"]}

@@ -1,10 +1,14 @@
 """`mavid live CONNECTION`: identify every channel while the vehicle flies, report the drop.
 
-CONNECTION is a pymavlink connection string (udpin:0.0.0.0:14550, tcp:127.0.0.1:5760,
-/dev/ttyACM0,57600). A rich table of every channel's estimate, 95 % CI and state refreshes a few
-times a second; the drop report prints as soon as a drop is seen or detected; Ctrl-C (or
---duration) ends with the final report. --json prints one JSON line per update instead and the
-final report last; --tlog FILE records everything received (8-byte big-endian µs + packet).
+CONNECTION is a pymavlink-style connection string (udpin:0.0.0.0:14550, tcp:127.0.0.1:5760,
+tcpin:0.0.0.0:5760, /dev/ttyACM0,57600; see mavid.link_conn). A rich table of every channel's
+estimate, 95 % CI, state and trust refreshes a few times a second, its title the link state
+(LINK LOST after 1.5 s of silence from the vehicle), the vehicle and the other talkers ignored;
+the drop report prints as soon as the vehicle confirms a release or a change is detected, and a
+reboot is announced; Ctrl-C (or --duration) ends with the final report. --json prints one JSON
+object per line instead: updates, events ({"event": "drop" | "reboot" | "link", ...}) and the
+final report last. --tlog FILE records everything received (8-byte big-endian µs + packet).
+A bad connection string is a one-line error; no vehicle heard at all exits non-zero.
 """
 
 from __future__ import annotations
@@ -12,13 +16,10 @@ from __future__ import annotations
 import argparse
 import contextlib
 import json
-import math
 import sys
 import time
 
 HELP = "connect to a vehicle and identify its channels live, reporting a payload drop"
-REFRESH = 0.25  # s between table/JSON updates
-LINK_LOST = 2.0  # s without a message before the link is shown as lost
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -30,6 +31,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--tlog", metavar="FILE", help="record what is received as a .tlog")
     parser.add_argument("--no-detect", action="store_true",
                         help="only logged drop events (no change detection)")
+    parser.add_argument("--sysid", type=int, metavar="N",
+                        help="the vehicle's system id (default: the first autopilot heartbeat)")
     parser.add_argument("--forgetting-time", type=float, default=20.0, metavar="S",
                         help="memory of the streaming estimators [s] (default 20)")
     parser.add_argument("--mavsdk", action="store_true",
@@ -41,132 +44,170 @@ def _fmt(x: float | None, f: str = ".3g") -> str:
     return "-" if x is None else format(x, f)
 
 
-def table(session, status: str):
+def table(rows: list[dict], status: str):
     from rich.table import Table
 
     tab = Table(title=status, title_justify="left")
     for c in ("channel", "samples", "state", "T [s]", "T 95 % CI", "ζ", "ζ 95 % CI", "k"):
         tab.add_column(c)
-    for r in session.rows():
-        tab.add_row(r["name"], str(r["samples"]), r["state"], _fmt(r["T"]),
+    notes = []
+    for r in rows:
+        state = r["state"] if r["trustworthy"] or r["state"] == "not identifiable" \
+            else f"{r['state']}, untrusted"
+        tab.add_row(r["name"], str(r["samples"]), state, _fmt(r["T"]),
                     f"[{_fmt(r['T_ci'][0])}, {_fmt(r['T_ci'][1])}]", _fmt(r["zeta"], ".3f"),
                     f"[{_fmt(r['zeta_ci'][0], '.2f')}, {_fmt(r['zeta_ci'][1], '.2f')}]",
                     _fmt(r["k"]))
+        if r["reason"]:
+            notes.append(f"{r['name']}: {r['reason']}")
+    tab.caption = "\n".join(notes) or None
+    tab.caption_justify = "left"
     return tab
 
 
-def _connect(conn: str):
-    from pymavlink import mavutil
+def _status_line(conn: str, st: dict) -> str:
+    """The table's title: link, vehicle, its clock, silence, other talkers, reboots."""
+    if st["link"] == "waiting":
+        head = f"{conn}: waiting for a vehicle ({st['link_state']})"
+    elif st["link"] == "lost":
+        head = (f"{conn}: LINK LOST {st['silent_s']:.1f} s (last vehicle t = "
+                f"{_fmt(st['t'], '.1f')} s; {st['link_state']})")
+    else:
+        head = f"{conn}: vehicle t = {_fmt(st['t'], '.1f')} s"
+    v = st["vehicle"]
+    who = "" if v is None else f"vehicle {v['sysid']}/{v['compid']}"
+    others = ", ".join(f"{o['sysid']}/{o['compid']} {o['role']} ({o['ignored']} ignored)"
+                       for o in st["others"])
+    tail = "; ".join(x for x in (who, f"also {others}" if others else "",
+                                 f"{st['reboots']} reboots" if st["reboots"] else "",
+                                 f"{st['bad_frames']} bad frames" if st["bad_frames"] else "")
+                     if x)
+    return head + (f"\n{tail}" if tail else "")
 
-    from mavid.errors import DataError
 
-    try:
-        kw = {"autoreconnect": True} if conn.startswith("tcp:") else {}
-        return mavutil.mavlink_connection(conn, source_system=255, source_component=190, **kw)
-    except (OSError, ValueError) as exc:
-        raise DataError(f"cannot open MAVLink connection {conn!r}: {exc}") from None
+class JsonSink:
+    """One JSON object per line on the real stdout: updates, events, the final report."""
+
+    def __init__(self, out) -> None:
+        self.out = out
+
+    def _line(self, obj: dict) -> None:
+        self.out.write(json.dumps(obj, allow_nan=False) + "\n")
+        self.out.flush()
+
+    def event(self, ev: dict) -> None:
+        self._line(ev)
+
+    def update(self, st: dict) -> None:
+        self._line({k: v for k, v in st.items() if k != "link_state"})
+
+
+class TableSink:
+    """The rich live table; events are printed above it, link notes go to its status line."""
+
+    def __init__(self, con, conn: str) -> None:
+        from rich.live import Live
+
+        from mavid.drop_render import drop_table, readings
+
+        self.con, self.conn = con, conn
+        self._drop_table, self._readings = drop_table, readings
+        self.live = Live(table([], f"waiting for a vehicle on {conn}"), console=con,
+                         refresh_per_second=8, transient=False, redirect_stdout=False,
+                         redirect_stderr=False)
+        self.live.start()
+
+    def event(self, ev: dict) -> None:
+        kind = ev["event"]
+        if kind == "drop" and ev.get("drop") is not None:
+            self.con.print(self._drop_table(ev["drop"]))
+            for line in self._readings(ev["drop"]):
+                self.con.print(line)
+        elif kind == "drop":
+            self.con.print(f"payload drop at {ev['t']:.2f} s ({ev['detail']}); report follows "
+                           "when both sides have data")
+        elif kind == "reboot":
+            self.con.print(f"[bold]vehicle {ev['sysid']}/{ev['compid']} rebooted[/bold] "
+                           f"(clock {_fmt(ev['t_before'], '.1f')} s -> {ev['t_after']:.1f} s): "
+                           "estimates restart")
+        elif kind == "link" and "state" in ev:
+            self.con.print(f"link {ev['state']}" + (f" ({ev['silent_s']:.1f} s silent)"
+                                                     if "silent_s" in ev else ""))
+
+    def update(self, st: dict) -> None:
+        self.live.update(table(st["channels"], _status_line(self.conn, st)))
+
+    def stop(self) -> None:
+        self.live.stop()
+
+
+def _open(args: argparse.Namespace):
+    from mavid.link_conn import open_link, parse_connection
+
+    spec = parse_connection(args.connection)  # a bad string fails here, before anything opens
+    if args.mavsdk:
+        from mavid.link_loop import PollAdapter
+        from mavid.live_mavsdk import MavsdkLink
+
+        return PollAdapter(MavsdkLink(args.connection))
+    return open_link(spec)
+
+
+def _no_vehicle(args: argparse.Namespace, session, waited: float) -> str:
+    heard = session.prov.others()
+    what = ", ".join(f"{o['sysid']}/{o['compid']} {o['role']}" for o in heard) or "nothing"
+    ask = f"system {args.sysid}" if args.sysid is not None else "an autopilot heartbeat"
+    return (f"no vehicle heard on {args.connection} in {waited:.1f} s (waiting for {ask}; "
+            f"received from: {what})")
 
 
 def run(args: argparse.Namespace) -> int:
     from mavid.console import console
     from mavid.drop_render import drop_table, readings
     from mavid.errors import DataError
-    from mavid.live import LiveSession, tlog_record
+    from mavid.link_loop import LoopConfig, run_loop
+    from mavid.live import LiveSession
 
     if args.duration is not None and not args.duration > 0:
         raise DataError(f"--duration must be > 0 s, got {args.duration}")
-    session = LiveSession(forgetting_time=args.forgetting_time, detect=not args.no_detect)
+    if args.sysid is not None and not 1 <= args.sysid <= 255:
+        raise DataError(f"--sysid must be 1..255, got {args.sysid}")
+    link = _open(args)
+    session = LiveSession(forgetting_time=args.forgetting_time, detect=not args.no_detect,
+                          sysid=args.sysid)
     tlog = None
     if args.tlog:
         try:
             tlog = open(args.tlog, "wb")  # noqa: SIM115 - closed in finally
         except OSError as exc:
+            link.close()
             raise DataError(f"cannot write --tlog {args.tlog}: {exc.strerror}") from None
+    out = sys.stdout
     con = console()
-    if args.mavsdk:
-        from mavid.live_mavsdk import MavsdkLink
-
-        mav = MavsdkLink(args.connection)
-    else:
-        mav = _connect(args.connection)
-    t_start = time.monotonic()
-    last_msg = t_start
-    last_hb = 0.0
-    next_refresh = t_start
-    live = None
-    if not args.json:
-        from rich.live import Live
-
-        live = Live(table(session, f"waiting for a vehicle on {args.connection}"),
-                    console=con, refresh_per_second=8, transient=False)
-        live.start()
-
-    def emit_drop(rep: dict) -> None:
-        if args.json:
-            print(json.dumps({"event": "drop", "drop": rep}, allow_nan=False), flush=True)
-        else:
-            con.print(drop_table(rep))
-            for line in readings(rep):
-                con.print(line)
-
+    con.file = out
+    sink = JsonSink(out) if args.json else TableSink(con, args.connection)
+    t0 = time.monotonic()
     try:
-        while True:
-            now = time.monotonic()
-            if args.duration is not None and now - t_start >= args.duration:
-                break
-            if now - last_hb >= 1.0:  # we are a GCS: vehicles stream to those they hear
-                try:
-                    mav.mav.heartbeat_send(6, 8, 0, 0, 4)
-                except OSError:
-                    pass
-                last_hb = now
-            try:
-                msg = mav.recv_match(blocking=True, timeout=0.05)
-            except (OSError, ConnectionError):
-                msg = None
-                time.sleep(0.05)
-            if msg is not None and msg.get_type() != "BAD_DATA":
-                last_msg = now
-                if tlog is not None:
-                    tlog.write(tlog_record(msg))
-                notes = session.handle(msg)
-                if "drop" in notes:
-                    rep = session.report()
-                    if rep is not None:
-                        emit_drop(rep)
-            if now >= next_refresh:
-                next_refresh = now + REFRESH
-                lost = now - last_msg > LINK_LOST
-                status = (f"{args.connection}: {session.n_messages} messages, "
-                          f"{'LINK LOST, ' if lost else ''}"
-                          f"vehicle t = {_fmt(session.x.t_boot, '.1f')} s, "
-                          f"drop: {_fmt(session.drop_t, '.2f')} {session.drop_source}")
-                if args.json:
-                    line = {"t": None if not math.isfinite(session.x.t_boot)
-                            else session.x.t_boot, "link": "lost" if lost else "ok",
-                            "channels": session.rows()}
-                    print(json.dumps(line, allow_nan=False), flush=True)
-                elif live is not None:
-                    live.update(table(session, status))
-    except KeyboardInterrupt:
-        pass
+        run_loop(link, session, LoopConfig(duration=args.duration), sink, tlog)
     finally:
-        if live is not None:
-            live.stop()
+        if isinstance(sink, TableSink):
+            sink.stop()
         if tlog is not None:
             tlog.close()
-        with contextlib.suppress(Exception):  # a TCP link the vehicle closed has no port
-            mav.close()
+        with contextlib.suppress(Exception):
+            link.close()
     final = session.final_report()
     if args.json:
-        print(json.dumps({"event": "final", **final}, allow_nan=False), flush=True)
+        sink.event({"event": "final", **final})
     else:
-        con.print(table(session, f"final: {session.n_messages} messages"))
+        con.print(table(final["channels"], f"final: {session.n_messages} messages"))
         if final["drop"] is not None:
             con.print(drop_table(final["drop"]))
             for line in readings(final["drop"]):
                 con.print(line)
         else:
             con.print("no payload drop seen or detected")
-    sys.stdout.flush()
+    out.flush()
+    if final["vehicle"] is None:
+        raise DataError(_no_vehicle(args, session, time.monotonic() - t0))
     return 0

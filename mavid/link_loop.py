@@ -1,0 +1,126 @@
+"""The receive loop of `mavid live`: link -> session, a GCS heartbeat, link state, output.
+
+    link = open_link(parse_connection(text))          # or a PollAdapter around MAVSDK
+    stats = run_loop(link, session, LoopConfig(duration=60), sink)
+
+Never blocks for more than POLL (the links are non-blocking), so the vehicle is shown "lost"
+LOST_AFTER after its last message on every link type; state changes and link notes (what
+pymavlink would have printed) are events for the sink, never prints. Anything a library prints
+while the loop runs goes to stderr (stdout carries only the sink's JSON or table).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import sys
+import time
+from dataclasses import dataclass
+from typing import Protocol
+
+from pymavlink.dialects.v20 import ardupilotmega as mav
+
+POLL = 0.05  # s per poll of the link
+REFRESH = 0.25  # s between updates
+LOST_AFTER = 1.5  # s without a message from the vehicle before it is shown lost
+HEARTBEAT_EVERY = 1.0  # s: we are a GCS; vehicles stream to those they hear
+
+
+class Sink(Protocol):
+    def event(self, ev: dict) -> None: ...
+
+    def update(self, status: dict) -> None: ...
+
+
+@dataclass
+class LoopConfig:
+    duration: float | None = None  # s of wall time, None = until Ctrl-C
+    lost_after: float = LOST_AFTER
+    refresh: float = REFRESH
+
+
+class PollAdapter:
+    """A link with pymavlink's recv_match (MavsdkLink) as one with poll()/send()/notes."""
+
+    def __init__(self, inner):
+        self.inner = inner
+        self.notes: list[str] = []
+        self.state = "connecting through MAVSDK"
+        self.n_bad = 0
+
+    def poll(self, timeout: float) -> list:
+        msg = self.inner.recv_match(blocking=True, timeout=timeout)
+        out = []
+        while msg is not None:
+            self.state = "MAVSDK connected"
+            out.append(msg)
+            if len(out) >= 1000:
+                break
+            msg = self.inner.recv_match(blocking=False)
+        return out
+
+    def send(self, msg) -> None:
+        return None  # MAVSDK sends its own GCS heartbeat
+
+    def close(self) -> None:
+        self.inner.close()
+
+
+def link_state(session, now: float, lost_after: float) -> str:
+    """'waiting' (no vehicle heard yet), 'ok', or 'lost' (silent for more than lost_after s)."""
+    last = session.last_vehicle_wall
+    if last is None:
+        return "waiting"
+    return "lost" if now - last > lost_after else "ok"
+
+
+def status(session, link, state: str, now: float) -> dict:
+    """What an update shows: link state, vehicle time, silence, talkers, reboots."""
+    last = session.last_vehicle_wall
+    t = session.x.t_boot
+    return {"t": t if math.isfinite(t) else None, "link": state,
+            "silent_s": None if last is None else round(now - last, 3),
+            "link_state": link.state, "bad_frames": link.n_bad,
+            "vehicle": session.vehicle(), "reboots": session.n_reboots,
+            "others": session.prov.others(), "channels": session.rows()}
+
+
+def run_loop(link, session, cfg: LoopConfig, sink: Sink, tlog=None) -> None:
+    """Receive until cfg.duration (or KeyboardInterrupt), feeding session and sink."""
+    from mavid.live import tlog_record
+
+    hb = mav.MAVLink_heartbeat_message(mav.MAV_TYPE_GCS, mav.MAV_AUTOPILOT_INVALID, 0, 0,
+                                       mav.MAV_STATE_ACTIVE, 3)
+    t_start = time.monotonic()
+    last_hb = -math.inf
+    next_refresh = t_start
+    shown = "waiting"
+    with contextlib.redirect_stdout(sys.stderr):
+        try:
+            while cfg.duration is None or time.monotonic() - t_start < cfg.duration:
+                now = time.monotonic()
+                if now - last_hb >= HEARTBEAT_EVERY:
+                    link.send(hb)
+                    last_hb = now
+                msgs = link.poll(POLL)
+                now = time.monotonic()
+                for msg in msgs:
+                    if tlog is not None:
+                        tlog.write(tlog_record(msg))
+                    for ev in session.handle(msg, wall=now):
+                        sink.event(ev)
+                for note in link.notes:
+                    sink.event({"event": "link", "note": note})
+                link.notes.clear()
+                state = link_state(session, now, cfg.lost_after)
+                if state != shown:
+                    ev = {"event": "link", "state": state}
+                    if state == "lost":
+                        ev["silent_s"] = round(now - session.last_vehicle_wall, 3)
+                    sink.event(ev)
+                    shown = state
+                if now >= next_refresh:
+                    next_refresh = now + cfg.refresh
+                    sink.update(status(session, link, state, now))
+        except KeyboardInterrupt:
+            pass
