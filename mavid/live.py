@@ -172,9 +172,10 @@ class LiveExtractor:
         if typ == "MANUAL_CONTROL":
             if msg.z < 0 and abs(msg.z) <= 1000:
                 self._mc_zscale = (0.0, 1000.0)  # the spec's -1000..1000
-            field = {"roll": "y", "pitch": "-x", "yaw": "r", "throttle": "z"}
+            label = {"roll": "MANUAL_CONTROL.y", "pitch": "-MANUAL_CONTROL.x",
+                     "yaw": "MANUAL_CONTROL.r", "throttle": "MANUAL_CONTROL.z"}
             for axis, u in manual_control_axes(msg, self._mc_zscale).items():
-                self._stick(axis, u, t, typ, f"MANUAL_CONTROL.{field[axis]}")
+                self._stick(axis, u, t, typ, label[axis])
             return
         for axis in AXES:
             ch = self._axis_channel(axis)
@@ -242,6 +243,7 @@ class ChannelState:
     u: Buffer = field(default_factory=Buffer)
     y: Buffer = field(default_factory=Buffer)
     n: int = 0
+    n_excited: int = 0  # samples the estimator took (stick moving, past its warm-up)
 
 
 class LiveSession:
@@ -336,6 +338,7 @@ class LiveSession:
             st.u.add(t, u)
             st.y.add(t, y)
             st.n += 1
+            st.n_excited += not st.est.gated
             if self.detect and self.drop_t is None and st.det.update(t, u, y) is not None:
                 self._pending_alarm = True
         if self._pending_alarm and self.drop_t is None and \
@@ -408,6 +411,10 @@ class LiveSession:
                 d["reason"] = "untrustworthy: " + "; ".join(warns)
             elif e.state == NOT_IDENTIFIABLE:
                 d["reason"] = f"{d['stick'] or 'no stick'}: {d['reason']}"
+                if e.n_eff < st.est.cfg.min_info:
+                    d["reason"] += (f" ({st.n_excited} of {st.n} samples excited, "
+                                    f"{e.n_eff:.0f} in memory, {st.est.cfg.min_info:.0f} "
+                                    "needed)")
             out.append(d)
         return out
 
