@@ -9,6 +9,7 @@ import numpy as np
 from mavid.identify.covariance import interval
 from mavid.identify.result import MIN_FIT_PERCENT, NAN_CI, Identification, nrmse_fit
 from mavid.identify.srivc import Problem, simulate_window
+from mavid.numfmt import fit_text, num_text
 
 # Output-error parameter vector used by the OE fit and the re-simulation.
 OE_NAMES = ("T", "zeta", "k", "bias", "delay", "e0", "e1")
@@ -53,8 +54,8 @@ def quality_warnings(res: Identification) -> None:
     if not math.isfinite(res.fit_percent):
         res.warn("fit % undefined: the response is constant")
     elif res.fit_percent < MIN_FIT_PERCENT:
-        res.warn(f"fit {res.fit_percent:.1f} % is below {MIN_FIT_PERCENT:.0f} %: the second-order "
-                 "model explains the response poorly")
+        res.warn(f"fit {fit_text(res.fit_percent)} % is below {MIN_FIT_PERCENT:.0f} %: the "
+                 "second-order model explains the response poorly")
 
 
 def parameter_warnings(T: float, zeta: float, k: float, T_ci: tuple[float, float],
@@ -80,6 +81,6 @@ def parameter_warnings(T: float, zeta: float, k: float, T_ci: tuple[float, float
             out.append((f"{name}: 95 % interval is degenerate (zero width on inexact data)",
                         True))
         elif ci[1] - ci[0] > abs(val):
-            out.append((f"{name}: 95 % interval [{ci[0]:.3g}, {ci[1]:.3g}] is wider than the "
-                        f"estimate {val:.3g}", True))
+            out.append((f"{name}: 95 % interval [{num_text(ci[0])}, {num_text(ci[1])}] is "
+                        f"wider than the estimate {num_text(val)}", True))
     return out
