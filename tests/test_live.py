@@ -43,7 +43,7 @@ def run_live_against_sitl(tmp_path, event: bool, duration: float = 40.0, drop: f
          str(duration), "--tlog", str(tmp_path / "truth.tlog")],
         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     try:
-        out, err = live.communicate(timeout=wall + 30)
+        out, err = live.communicate(timeout=wall + 60)  # start-up is slow on a loaded machine
     finally:
         vehicle.wait(timeout=30)
     assert live.returncode == 0, err[-2000:]

@@ -315,3 +315,102 @@ def test_real_logs_have_no_reboot(refdata):
                 key = (msg.get_srcSystem(), msg.get_srcComponent())
                 verdicts.append(rd.feed(key, tb * 1e-3, msg._timestamp))
         assert verdicts and REBOOT not in verdicts, name
+
+
+# -- the session: provenance, trust, GCS sticks ---------------------------------------------
+def _session_feed(s, n: int, t0: float, seed: int, stick: str = "rc", wall0: float = 0.0,
+                  extra=None) -> None:
+    """n samples at 50 Hz of a roll plant (T 0.25 s, zeta 0.5); the stick from the vehicle's
+    RC_CHANNELS or a GCS's MANUAL_CONTROL (system 255); extra(i, tb) -> [(msg, sys, comp)]."""
+    import math
+
+    import numpy as np
+
+    from mavid.model import SecondOrder
+
+    rng = np.random.default_rng(seed)
+    dt = 0.02
+    u = np.repeat(rng.uniform(-0.3, 0.3, n // 60 + 1), 60)[:n]
+    y = SecondOrder(0.25, 0.5, math.radians(25.0)).simulate(u, dt) + rng.normal(0, 2e-4, n)
+    for i in range(n):
+        tb = int(round((t0 + i * dt) * 1000))
+        if stick == "rc":
+            m = mav.MAVLink_rc_channels_message(tb, 8, int(1500 + 500 * u[i]), 1500, 1500, 1500,
+                                                *([0] * 14), 255)
+            msgs = [(m, 1, 1)]
+        else:
+            msgs = [(mav.MAVLink_manual_control_message(1, 0, int(1000 * u[i]), 500, 0, 0),
+                     255, 190)]
+        msgs.append((mav.MAVLink_attitude_message(tb, float(y[i]), 0.0, 0.0, 0, 0, 0), 1, 1))
+        if extra is not None:
+            msgs += extra(i, tb)
+        for m, sysid, compid in msgs:
+            s.handle(parsed(m, sysid, compid), wall=wall0 + i * dt)
+
+
+def test_session_ignores_other_talkers_and_tracks_the_gcs_joystick():
+    from mavid.live import LiveSession
+
+    def crowd(i: int, tb: int):
+        out = [(mav.MAVLink_storage_information_message(2 + i, 1, 1, 1, 0, 0, 0, 0, 0), 1, 100),
+               (mav.MAVLink_attitude_message(2 + 20 * i, 1.0, 1.0, 0, 0, 0, 0), 1, 100),
+               (mav.MAVLink_manual_control_message(1, 900, -900, 0, 900, 0), 254, 190),
+               (mav.MAVLink_manual_control_message(7, 0, 900, 500, 0, 0), 255, 190)]
+        if i % 100 == 50:
+            out += [(_text("Payload released"), 2, 1), (_ack(0), 2, 1), (_gripper(7), 254, 190),
+                    (hb(), 2, 1)]
+        return out
+
+    s = LiveSession()
+    s.handle(parsed(hb(), 1, 1), wall=0.0)
+    _session_feed(s, 2000, 100.0, 1, stick="manual", extra=crowd)
+    assert s.drop_t is None and s.n_reboots == 0
+    roll = {r["name"]: r for r in s.rows()}["roll"]
+    assert roll["stick"] == "MANUAL_CONTROL.y" and roll["state"] == "tracking"
+    assert abs(roll["T"] - 0.25) < 0.03 and roll["trustworthy"]
+    others = {(o["sysid"], o["compid"]): o for o in s.prov.others()}
+    assert others[(1, 100)]["used"] == 0 and others[(2, 1)]["used"] == 0
+    assert others[(254, 190)]["used"] == 0 and others[(255, 190)]["used"] == 2000
+    assert s.final_report()["drops"] == []
+
+
+def test_session_release_confirmed_by_the_vehicle_and_reboot_event():
+    from mavid.live import LiveSession
+
+    def release(i: int, tb: int):
+        if i == 1000:
+            return [(_gripper(1), 255, 190)]
+        if i == 1003:
+            return [(_ack(0), 1, 1)]
+        return []
+
+    s = LiveSession()
+    s.handle(parsed(hb(), 1, 1), wall=0.0)
+    _session_feed(s, 2000, 10.0, 2, extra=release)
+    assert abs(s.drop_t - (10.0 + 1000 * 0.02)) < 0.03
+    assert "accepted by the vehicle" in s.drop_detail
+    events = []
+    for i in range(50):  # a reboot: the clock restarts and stays back
+        events += s.handle(parsed(att(100 + 20 * i), 1, 1), wall=100.0 + 0.02 * i)
+    assert [e["event"] for e in events] == ["reboot"]
+    assert len(s.final_report()["drops"]) == 1  # the first boot's report is kept
+
+
+def test_live_trust_rules_match_analyze():
+    """The issue's climb_rate estimate: zeta -0.066 [-0.134, 0.002] is not 'holding' quietly."""
+    from mavid.identify.outcome import parameter_warnings
+    from mavid.live import LiveSession
+    from mavid.online import HOLDING, OnlineEstimate
+
+    w = [m for m, bad in parameter_warnings(0.5, -0.066, 1.0, (0.45, 0.55), (-0.134, 0.002),
+                                            (0.9, 1.1), 0.02) if bad]
+    assert len(w) == 2 and "negative damping" in w[0] and "wider than the estimate" in w[1]
+    s = LiveSession()
+    s.handle(parsed(hb(), 1, 1), wall=0.0)
+    _session_feed(s, 600, 10.0, 3)
+    st = s.channels["roll"]
+    st.est.estimate = lambda: OnlineEstimate(22.0, HOLDING, 0.5, -0.066, 1.0, 0.0, (0.45, 0.55),
+                                             (-0.134, 0.002), (0.9, 1.1), 500.0)
+    roll = {r["name"]: r for r in s.rows()}["roll"]
+    assert roll["state"] == HOLDING and not roll["trustworthy"]
+    assert roll["reason"].startswith("untrustworthy: negative damping")
