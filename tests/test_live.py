@@ -151,7 +151,9 @@ def test_messages_from_other_systems_are_ignored_and_tlog_records_are_framed():
 def test_live_detects_a_silent_drop_of_a_realtime_sitl(tmp_path):
     lines, truth, _ = run_live_against_sitl(tmp_path, event=False)
     drops = [x for x in lines if x.get("event") == "drop"]
-    assert drops, "no drop detected"
+    fin = lines[-1]
+    assert drops, ("no drop detected", {k: fin.get(k) for k in ("messages", "reboots",
+                                                                "stale_frames")})
     assert drops[0]["source"] == "detected"
     rep = lines[-1]["drop"]
     assert abs(rep["t"] - truth["drop"]["time"]) < 1.0

@@ -27,8 +27,11 @@ class LiveProcess:
              f"{duration:.1f}", *extra],
             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, bufsize=1)
         self.lines: list[tuple[float, str]] = []
+        self.err: list[str] = []
         self._t = threading.Thread(target=self._read, daemon=True)
         self._t.start()
+        self._te = threading.Thread(target=lambda: self.err.extend(self.p.stderr), daemon=True)
+        self._te.start()
         # listening before anything is sent (start-up takes seconds on a loaded machine)
         assert self.wait_for(lambda o: True, 60), "mavid live printed nothing"
 
@@ -57,11 +60,13 @@ class LiveProcess:
 
     def finish(self, timeout: float) -> tuple[list[tuple[float, dict]], str]:
         try:
-            _, err = self.p.communicate(timeout=timeout)
+            self.p.wait(timeout=timeout)
         finally:
             if self.p.poll() is None:
                 self.p.kill()
-        self._t.join(timeout=5)
+        self._t.join(timeout=30)  # only this thread reads stdout
+        self._te.join(timeout=30)
+        err = "".join(self.err)
         parsed = []
         for w, line in self.lines:
             try:
