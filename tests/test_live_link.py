@@ -15,9 +15,9 @@ from netutil import free_tcp_port, free_udp_port
 from pymavlink.dialects.v20 import ardupilotmega as mav
 
 from mavid.errors import DataError
-from mavid.link_conn import open_link, parse_connection
-from mavid.link_provenance import FOR_VEHICLE, IGNORED, VEHICLE, Provenance, ReleaseRule
-from mavid.link_reboot import REBOOT, STALE, RebootDetector
+from mavid.live.conn import open_link, parse_connection
+from mavid.live.provenance import FOR_VEHICLE, IGNORED, VEHICLE, Provenance, ReleaseRule
+from mavid.live.reboot import REBOOT, STALE, RebootDetector
 
 
 def frame(m, sysid: int = 1, compid: int = 1) -> bytes:

@@ -142,12 +142,12 @@ class TableSink:
 
 
 def _open(args: argparse.Namespace):
-    from mavid.link_conn import open_link, parse_connection
+    from mavid.live.conn import open_link, parse_connection
 
     spec = parse_connection(args.connection)  # a bad string fails here, before anything opens
     if args.mavsdk:
-        from mavid.link_loop import PollAdapter
-        from mavid.live_mavsdk import MavsdkLink
+        from mavid.live.loop import PollAdapter
+        from mavid.live.mavsdk import MavsdkLink
 
         return PollAdapter(MavsdkLink(args.connection))
     return open_link(spec)
@@ -165,8 +165,8 @@ def run(args: argparse.Namespace) -> int:
     from mavid.console import console
     from mavid.drop_render import drop_table, readings
     from mavid.errors import DataError
-    from mavid.link_loop import LoopConfig, run_loop
     from mavid.live import LiveSession
+    from mavid.live.loop import LoopConfig, run_loop
 
     if args.duration is not None and not args.duration > 0:
         raise DataError(f"--duration must be > 0 s, got {args.duration}")

@@ -87,7 +87,7 @@ def status(session, link, state: str, now: float) -> dict:
 
 def run_loop(link, session, cfg: LoopConfig, sink: Sink, tlog=None) -> None:
     """Receive until cfg.duration (or KeyboardInterrupt), feeding session and sink."""
-    from mavid.live import tlog_record
+    from mavid.live.session import tlog_record
 
     hb = mav.MAVLink_heartbeat_message(mav.MAV_TYPE_GCS, mav.MAV_AUTOPILOT_INVALID, 0, 0,
                                        mav.MAV_STATE_ACTIVE, 3)
