@@ -159,7 +159,7 @@ def test_tcp_link_survives_outages_without_blocking_or_printing(capfd):
             except BlockingIOError:
                 pass
         assert conn is not None
-        assert time.monotonic() - t_listen < 2.5  # backoff is capped at 2 s
+        assert time.monotonic() - t_listen < 1.5  # backoff is capped at 1 s
         conn.sendall(b"".join(frame(att(i)) for i in range(20)))
         got, longest = _poll_until(link, lambda g: len(g) >= 20, 5)
         assert len(got) == 20 and longest < 0.2

@@ -179,12 +179,15 @@ def test_sitl_killed_and_restarted(tmp_path, kind):
     assert back, "estimates did not come back after the reboot"
     w_ok = min(w for w, o in out if o.get("event") == "link" and o.get("state") == "ok"
                and w > t_restart)
-    t_back = back[0]["t"]  # vehicle time of the new boot; the first stick step is at 0.3 s
-    assert t_back - 0.3 < 10.0
+    t_back = back[0]["t"]  # vehicle time of the new boot; the first stick step is at 0.3 s,
+    # the first one live can see is at the first frame it received of the new boot
+    t_first = max(0.3, ev["t_after"])
+    assert t_back - t_first < 10.0
     print(f"\n{kind}: lost {lost_after:.2f} s after the kill, reboot announced "
           f"{w_reboot - w_ok:.2f} s after the first message of the new boot, "
           f"{w_ok - t_restart:.2f} s after the restart (clock {ev['t_before']:.1f} -> "
-          f"{ev['t_after']:.2f} s), roll+pitch tracking again at vehicle t = {t_back:.2f} s")
+          f"{ev['t_after']:.2f} s), roll+pitch tracking again at vehicle t = {t_back:.2f} s "
+          f"({t_back - t_first:.2f} s after the first manoeuvre seen)")
 
 
 def test_ardusub_replay_real_timing(refdata):

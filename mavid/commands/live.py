@@ -139,6 +139,8 @@ class TableSink:
 
     def stop(self) -> None:
         self.live.stop()
+        if not self.con.is_terminal:  # rich leaves the last frame without its newline
+            self.con.print()
 
 
 def _open(args: argparse.Namespace):

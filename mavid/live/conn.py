@@ -37,7 +37,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mav
 from mavid.errors import DataError
 
 DEFAULT_BAUD = 57600
-BACKOFF_MIN, BACKOFF_MAX = 0.1, 2.0  # s between reconnect attempts
+BACKOFF_MIN, BACKOFF_MAX = 0.1, 1.0  # s between reconnect attempts
 READ_MAX = 1 << 16  # bytes per read
 PEER_MEMORY = 5.0  # s a UDP peer keeps receiving our messages after its last datagram
 USAGE = ("use udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT, tcpin:HOST:PORT or a serial "
