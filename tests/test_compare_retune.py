@@ -101,3 +101,13 @@ def test_detected_drop_before_after_and_retune_files(tmp_path):
     roll = [c for c in doc["channels"] if c["name"] == "roll"][0]
     assert roll["response_a"]["n_coherent"] > 5 and roll["response_b"]["n_coherent"] > 5
     assert any("ATC_RAT_RLL_P" in ln for ln in lines)
+
+
+def test_html_report_has_frequency_and_retune_sections(tmp_path):
+    tlog = tmp_path / "pd.tlog"
+    sitl.record("payload-drop", seed=0, path=tlog)
+    out = tmp_path / "r.html"
+    assert main(["analyze", str(tlog), "--html", str(out)]) == 0
+    text = out.read_text(encoding="utf-8")
+    assert "Frequency response" in text and "what to retune" in text
+    assert "ATC_RAT_RLL_P" in text and text.count("data:image/png;base64,") >= 3

@@ -215,6 +215,9 @@ def render_html(report) -> str:
             body.append("<tr>" + "".join(f"<td>{c}</td>" for c in cells) + "</tr>")
     notes = "".join(f"<li>{html.escape(w)}</li>" for w in d["warnings"] + d["parse_notes"])
     title = html.escape(Path(d["file"]).name)
+    from mavid.frequency.html import sections_html  # frequency response, before/after, retune
+
+    extra = sections_html(report)
     return f"""<!DOCTYPE html>
 <html lang="en"><head><meta charset="utf-8"><title>mavid analyze: {title}</title>
 <style>
@@ -232,5 +235,6 @@ estimator {html.escape(d['method'])}; segments = agreeing/identified/found.</p>
 {''.join(body)}
 </tbody></table>
 <img alt="stick, measured and model response per channel" src="data:image/png;base64,{png}">
+{extra}
 </body></html>
 """
