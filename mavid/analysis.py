@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mavid.channels import Channel, available_channels, extract_channels, log_span
+from mavid.channels import Channel, default_channels, extract_channels, log_span
 from mavid.errors import ChannelError, MavidError
 from mavid.identify import Identification, identify
 from mavid.logs import FlightLog, load
@@ -143,8 +143,11 @@ def flight_section(log: FlightLog, chans: dict) -> dict | None:
 
 
 def _origin(log: FlightLog) -> float:
-    lo, _ = log_span(log)
-    return lo
+    """Log-clock time [s] of channel time 0 (the channels' own rule: a tlog's first arrival
+    time, else the first logged data)."""
+    if log.format == "tlog":
+        return min(float(np.min(t.t_log)) for t in log.messages.values() if len(t))
+    return log_span(log)[0]
 
 
 def _identity(log: FlightLog) -> dict:
@@ -192,7 +195,7 @@ def analyze_log(path: str | Path, *, channels: list[str] | None = None, t0: floa
     tic = time.perf_counter()
     log = log if log is not None else load(path, sysid=sysid, progress=progress)
     t_load = time.perf_counter() - tic
-    names = list(channels) if channels else list(available_channels(log))
+    names = list(channels) if channels else list(default_channels(log))
     chans = extract_channels(log, names)
     t_chan = time.perf_counter() - tic - t_load
     results = [identify_channel(name, chans[name], t0=t0, t1=t1, method=method)

@@ -16,8 +16,11 @@ from mavid.cli import main
 
 needs_refdata = pytest.mark.skipif(not REFDATA.is_dir(), reason="shared/refdata not present")
 LOGS = sorted(p for p in REFDATA.glob("*") if p.suffix != ".md") if REFDATA.is_dir() else []
-WITH_STICKS = ("dronekit-la-testdata__log171.bin", "pyulog__sample_log_small.ulg",
-               "ardusub_log_tools__small.tlog")
+WITH_STICKS = ("dronekit-la-testdata__log171.bin",)
+# sticks move, but never where a channel is a second-order link of its stick in the air:
+# ArduSub MANUAL (every stick sets a thrust), a PX4 MANUAL hop shorter than its takeoff and
+# landing transients (mavid.modes)
+NO_LINK_IN_AIR = ("pyulog__sample_log_small.ulg", "ardusub_log_tools__small.tlog")
 STATIC = ("pymavlink__test.BIN", "pyulog__sample.ulg", "pyulog__sample_px4_events.ulg",
           "ardusub_log_tools__pymavlink_bug_2023-04-18_11-03-34.tlog")
 REQUIRED = ("name", "T", "zeta", "k", "delay", "fit_percent", "T_ci", "zeta_ci", "k_ci",
@@ -57,8 +60,9 @@ def test_every_reference_log(capsys, path):
     if path.name in WITH_STICKS:
         assert identified, d["channels"]
         assert all(c["fit_percent"] is not None for c in identified)
-    if path.name in STATIC:
+    if path.name in STATIC + NO_LINK_IN_AIR:
         assert not identified, identified
+    assert d["flight"]["modes"]["spans"], d["flight"]  # every reference log has its modes
 
 
 @needs_refdata
@@ -68,8 +72,9 @@ def test_static_log_reasons_name_the_problem(capsys):
     bug = "ardusub_log_tools__pymavlink_bug_2023-04-18_11-03-34.tlog"
     _, d, _ = run_json(capsys, REFDATA / bug)
     roll = next(c for c in d["channels"] if c["name"] == "roll")
-    assert "disarmed throughout" in roll["error"] and "no stick excitation" in roll["error"]
-    assert "MANUAL_CONTROL" in roll["error"]
+    assert "MANUAL_CONTROL x/y are ArduSub's forward/lateral thrust" in roll["error"]
+    yaw = next(c for c in d["channels"] if c["name"] == "yaw_rate")
+    assert "every stick sets a thrust in ArduSub MANUAL" in yaw["error"]
 
 
 def corruptions(src: Path, tmp: Path) -> list[Path]:

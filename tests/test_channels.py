@@ -176,7 +176,12 @@ def test_dataflash_copter33_channels():
     assert ch["climb_rate"].source.y == "CTUN.CRt"
     assert np.abs(ch["climb_rate"].y).max() < 20.0  # cm/s scaled to m/s
     assert ch["yaw_rate"].source.y == "IMU.GyrZ"
-    assert all(isinstance(ch[n], Channel) and ch[n].segments for n in CHANNELS)
+    assert all(isinstance(ch[n], Channel) for n in CHANNELS)
+    # flown in LOITER then ACRO, never STABILIZE: no roll/pitch angle segments (mavid.modes)
+    assert not ch["roll"].segments and not ch["pitch"].segments
+    assert all(ch[n].segments for n in ("yaw_rate", "climb_rate", "vx", "vy"))
+    assert all(ch[n].segment_info[s].mode == "LOITER" for n in ("vx", "vy")
+               for s in ch[n].segments)
 
 
 @needs_refdata

@@ -42,7 +42,9 @@ def _pins(chans: dict) -> dict[str, str]:
 
 def _assert_same_channels(path):
     log = load(path)
-    ana = extract_channels(log)
+    # the mapping, before analyze's flight-mode/phase gate (a live link applies the same mode
+    # semantics per message: mavid.modes.live.ModeTracker)
+    ana = extract_channels(log, gate=False)
     assert all(isinstance(ana[n], Channel) for n in CHANNELS), ana
     live = replay(path, log_clock=True, log=log, sources=_pins(ana)).channel_data()
     assert set(live) == set(CHANNELS)

@@ -129,6 +129,11 @@ def test_ulog_modes_phases_and_time_origin(refdata):
     # samples stamped before logging began stay as initial state but do not start the log
     assert log.data_start == pytest.approx(20.309082)
     assert log.messages["safety"].t_log[0] < log.data_start
+    from mavid.analysis import log_duration
+    from mavid.channels import log_span
+
+    assert log_span(log)[0] >= log.data_start  # the time origin of --t0/--t1 and the plots
+    assert log_duration(log) == pytest.approx(26.83 - 20.31, abs=0.05)  # not 7.4 s (or 1174)
     grid = np.arange(20.3, 26.8, 0.01)
     ph = flight_phases(log, grid)
     assert "vehicle_land_detected" in ph.source

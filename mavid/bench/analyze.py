@@ -2,7 +2,8 @@
 
 `--synthetic-hours H` writes an H-hour tlog with real pymavlink framing: a vehicle (system 1)
 streaming ATTITUDE and RC_CHANNELS at 50 Hz (vehicle clock time_boot_ms), GLOBAL_POSITION_INT at
-10 Hz, HEARTBEAT at 1 Hz and its RC parameters (PARAM_VALUE) at the start, plus a GCS HEARTBEAT.
+10 Hz, HEARTBEAT at 1 Hz (MAV_AUTOPILOT_GENERIC: no flight-mode semantics) and its RC
+parameters (PARAM_VALUE) at the start, plus a GCS HEARTBEAT.
 The pilot makes step manoeuvres (hold, release) on each stick in turn; every response is a
 mavid.model.SecondOrder simulated from the stick (exact ZOH) plus white noise, and arrival times
 carry a random 5-30 ms link latency. The table shows each phase's time against the 5 s target
@@ -130,7 +131,9 @@ def write_synthetic_flight(path: str | Path, duration: float, *, seed: int = 0,
     for i in np.flatnonzero(keep):
         ti, bms = float(t[i]), int(boot[i] * 1000) & 0xFFFFFFFF
         if i % int(rate_hz) == 0:
-            add(veh, veh.heartbeat_encode(2, 3, 81 | 128, 5, 4, 3), ti)  # quad, ArduPilot, armed
+            # quad, MAV_AUTOPILOT_GENERIC (its channels are plain second-order links, not an
+            # ArduPilot's mode physics: mavid.modes takes every channel as a link), armed
+            add(veh, veh.heartbeat_encode(2, 0, 81 | 128, 0, 4, 3), ti)
             add(gcs, gcs.heartbeat_encode(6, 8, 0, 0, 0, 3), ti, latency=False)
             if second_vehicle:
                 add(veh2, veh2.heartbeat_encode(2, 12, 81 | 128, 0, 4, 3), ti)

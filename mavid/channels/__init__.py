@@ -38,12 +38,26 @@ max(1 s, 4 median sample intervals)) are marked invalid and excitation segments 
 
 
 from mavid.channels.clock import boot_to_arrival, log_span
-from mavid.channels.extract import available_channels, channel_from, extract_channels
+from mavid.channels.extract import (
+    available_channels,
+    channel_from,
+    default_channels,
+    extract_channels,
+)
 from mavid.channels.grid import build_channel
 from mavid.channels.rc import calibrate_pwm
 from mavid.channels.series import Channel, Series, Source, clean
-from mavid.channels.spec import AXES, CHANNELS, MAX_RATE_HZ, SPEC, TEXT_CHANNEL, U_UNIT
+from mavid.channels.spec import (
+    AXES,
+    CHANNELS,
+    MAX_RATE_HZ,
+    RATE_CHANNELS,
+    SPEC,
+    TEXT_CHANNEL,
+    U_UNIT,
+)
 
-__all__ = ["AXES", "CHANNELS", "MAX_RATE_HZ", "SPEC", "TEXT_CHANNEL", "U_UNIT", "Channel",
-           "Series", "Source", "available_channels", "boot_to_arrival", "build_channel",
-           "calibrate_pwm", "channel_from", "clean", "extract_channels", "log_span"]
+__all__ = ["AXES", "CHANNELS", "MAX_RATE_HZ", "RATE_CHANNELS", "SPEC", "TEXT_CHANNEL", "U_UNIT",
+           "Channel", "Series", "Source", "available_channels", "boot_to_arrival",
+           "build_channel", "calibrate_pwm", "channel_from", "clean", "default_channels",
+           "extract_channels", "log_span"]

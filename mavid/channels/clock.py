@@ -41,10 +41,13 @@ def log_span(log: FlightLog) -> tuple[float, float]:
     """(first, last) data time of the log [s, log clock], from the tables whose clock advances:
     zero or constant timestamps (some ULog topics) are ignored."""
     lo, hi = math.inf, -math.inf
+    start = getattr(log, "data_start", None)
     for tab in log.messages.values():
         t = tab.t_log[np.isfinite(tab.t_log)]
         if log.format != "text":
             t = t[t > 0]
+        if start is not None:  # stamped before logging began (ULog): initial state only
+            t = t[t >= start]
         if t.size > 1 and np.ptp(t) > 0:
             lo, hi = min(lo, float(t.min())), max(hi, float(t.max()))
     if lo > hi:  # nothing advances: fall back to whatever is there

@@ -10,6 +10,9 @@ from mavid.channels.series import Series, clean
 from mavid.channels.sources import Sources, heading_frame
 from mavid.logs.flightlog import FlightLog, MessageTable
 
+#: body-rate channel -> (sdlog2 ATT field, ArduPilot IMU gyro field), both rad/s
+_GYRO = {"roll_rate": ("RollRate", "GyrX"), "pitch_rate": ("PitchRate", "GyrY"),
+         "yaw_rate": ("YawRate", "GyrZ")}
 _EKF_TYPES = ("XKF1", "NKF1", "EKF1")
 
 
@@ -17,6 +20,7 @@ class DataflashSources(Sources):
     STICK_MSGS = "RCIN (ArduPilot), RC (PX4 sdlog2)"
     RESP_MSGS = {
         "roll": "ATT", "pitch": "ATT", "yaw_rate": "IMU, ATT.YawRate",
+        "roll_rate": "IMU, ATT.RollRate", "pitch_rate": "IMU, ATT.PitchRate",
         "altitude": "CTUN.Alt, POS, XKF1/NKF1/EKF1, LPOS", "climb_rate": "CTUN.CRt, EKF VD, LPOS",
         "vx": "XKF1/NKF1/EKF1 or LPOS with ATT", "vy": "XKF1/NKF1/EKF1 or LPOS with ATT",
     }
@@ -92,12 +96,13 @@ class DataflashSources(Sources):
                 v = att[f].astype(float)
                 out.append(clean(self.time(att), np.degrees(v) if self.px4 else v, f"ATT.{f}"))
             return out
-        if name == "yaw_rate":
-            if self.px4 and att is not None and "YawRate" in att.fields:
-                return [clean(self.time(att), np.degrees(att["YawRate"]), "ATT.YawRate")]
+        if name in _GYRO:  # body rates [deg/s]
+            px4_f, gyro = _GYRO[name]
+            if self.px4 and att is not None and px4_f in att.fields:
+                return [clean(self.time(att), np.degrees(att[px4_f]), f"ATT.{px4_f}")]
             imu = self.tab("IMU")
-            if imu is not None and "GyrZ" in imu.fields:
-                out.append(clean(self.time(imu), np.degrees(imu["GyrZ"]), "IMU.GyrZ"))
+            if imu is not None and gyro in imu.fields:
+                out.append(clean(self.time(imu), np.degrees(imu[gyro]), f"IMU.{gyro}"))
             return out
         lpos = self.tab("LPOS")
         ekf = next((self.tab(n) for n in _EKF_TYPES if self.tab(n) is not None), None)

@@ -8,7 +8,7 @@ from mavid.channels.dataflash import DataflashSources
 from mavid.channels.grid import build_channel
 from mavid.channels.mavlink import unwrap_roll
 from mavid.channels.series import Channel, Series, Source, clean
-from mavid.channels.spec import CHANNELS, SPEC, TEXT_CHANNEL
+from mavid.channels.spec import CHANNELS, RATE_CHANNELS, SPEC, TEXT_CHANNEL
 from mavid.channels.tlog import TlogSources
 from mavid.channels.ulog import UlogSources
 from mavid.errors import ChannelError
@@ -16,18 +16,35 @@ from mavid.logs.flightlog import FlightLog
 
 
 def available_channels(log: FlightLog) -> tuple[str, ...]:
-    return (TEXT_CHANNEL,) if log.format == "text" else CHANNELS
+    """Every channel name a log of this format can have."""
+    return (TEXT_CHANNEL,) if log.format == "text" else CHANNELS + RATE_CHANNELS
+
+
+def default_channels(log: FlightLog) -> tuple[str, ...]:
+    """The channels analysed when none are named: the body-rate ones only when the log flies
+    a mode in which they are a second-order link of the stick (ACRO)."""
+    if log.format == "text":
+        return (TEXT_CHANNEL,)
+    from mavid.modes import link_for, mode_timeline
+
+    tl = mode_timeline(log)
+    rates = tuple(c for c in RATE_CHANNELS if tl.family is not None and any(
+        link_for(tl.family, s.name, c, log.params).is_link for s in tl.spans))
+    return CHANNELS + rates
 
 
 def extract_channels(log: FlightLog, names: list[str] | tuple[str, ...] | None = None,
-                     *, segment_kw: dict | None = None) -> dict[str, Channel | ChannelError]:
+                     *, segment_kw: dict | None = None,
+                     gate: bool = True) -> dict[str, Channel | ChannelError]:
     """Each requested channel as a Channel, or a ChannelError saying why it is missing.
 
-    names: subset of CHANNELS (default all; a text trial has only 'trial'). Unknown names raise
-    ChannelError. segment_kw: keyword overrides for mavid.segments.find_segments.
+    names: subset of available_channels (default: default_channels). Unknown names raise
+    ChannelError. segment_kw: keyword overrides for mavid.segments.find_segments. gate: narrow
+    each channel to the airborne time in modes where it is a second-order link of its stick
+    (mavid.modes.gate); False gives the channels as mapped (what a live link builds).
     """
     allowed = available_channels(log)
-    names = list(allowed if names is None else names)
+    names = list(default_channels(log) if names is None else names)
     bad = [n for n in names if n not in allowed]
     if bad:
         raise ChannelError(f"unknown channel(s) {', '.join(bad)} for a {log.format} log; "
@@ -47,6 +64,10 @@ def extract_channels(log: FlightLog, names: list[str] | tuple[str, ...] | None =
             out[name].warnings[:0] = src.notes_for(axis, resp)
         except ChannelError as exc:
             out[name] = exc
+    if gate:  # flight modes and phases: only airborne time in a mode where it is a link
+        from mavid.modes.gate import gate_all
+
+        gate_all(log, out, src, src.t0, segment_kw=segment_kw)
     return out
 
 

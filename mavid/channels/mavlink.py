@@ -31,6 +31,9 @@ POSITION_FIELDS: dict[str, dict[str, tuple[str, float, str]]] = {
 POSITION_MESSAGES = ("GLOBAL_POSITION_INT", "LOCAL_POSITION_NED", "VFR_HUD")
 VELOCITY_MESSAGES = ("LOCAL_POSITION_NED", "GLOBAL_POSITION_INT")
 ATTITUDE_FIELDS = {"roll": "roll", "pitch": "pitch", "yaw_rate": "yawspeed"}
+#: the body-rate channels (rate modes only, mavid.modes) and every ATTITUDE response
+BODY_RATE_FIELDS = {"roll_rate": "rollspeed", "pitch_rate": "pitchspeed"}
+ATTITUDE_RESPONSES = {**ATTITUDE_FIELDS, **BODY_RATE_FIELDS}
 MANUAL_CONTROL_UNUSED = 1000  # |value| above this (INT16_MAX) marks an unused axis
 MAV_MODE_FLAG_SAFETY_ARMED = 128
 
@@ -86,8 +89,9 @@ def manual_control_sticks(x, y, z, r, z_range: tuple[float, float]
 
 # -- responses --------------------------------------------------------------------------------
 def attitude_response(name: str, value) -> tuple[np.ndarray, str]:
-    """ATTITUDE -> roll/pitch [deg] or yaw_rate [deg/s]; value: the field [rad, rad/s]."""
-    return np.degrees(np.asarray(value, dtype=float)), f"ATTITUDE.{ATTITUDE_FIELDS[name]}"
+    """ATTITUDE -> roll/pitch [deg] or roll_rate/pitch_rate/yaw_rate [deg/s]; value: the
+    field [rad, rad/s]."""
+    return np.degrees(np.asarray(value, dtype=float)), f"ATTITUDE.{ATTITUDE_RESPONSES[name]}"
 
 
 def position_response(msg_type: str, name: str, value) -> tuple[np.ndarray, str]:

@@ -83,6 +83,13 @@ class Channel:
     warnings: list[str] = field(default_factory=list)
     u_unit: str = U_UNIT
     armed_fraction: float | None = None  # share of the overlap with the vehicle armed (if known)
+    # set by mavid.modes.gate: each segment's flight mode and link, the segments excluded for
+    # cross-coupling, the modes where the channel is / is not a link (with why), the context
+    segment_info: dict = field(default_factory=dict)
+    excluded: list[str] = field(default_factory=list)
+    link_modes: list[str] | None = None
+    not_links: dict[str, str] = field(default_factory=dict)
+    context: object = None
 
     @property
     def units(self) -> dict[str, str]:

@@ -16,5 +16,10 @@ SPEC: dict[str, tuple[str, float, str, str]] = {
     "climb_rate": ("throttle", 1.0, "climb_rate", "m/s"),
     "vx": ("pitch", -1.0, "vx", "m/s"),
     "vy": ("roll", 1.0, "vy", "m/s"),
+    "roll_rate": ("roll", 1.0, "roll_rate", "deg/s"),
+    "pitch_rate": ("pitch", 1.0, "pitch_rate", "deg/s"),
 }
+#: body-rate channels: a second-order link of the stick only in rate modes (ACRO); analysed by
+#: default only when the log flies such a mode (mavid.modes)
+RATE_CHANNELS = ("roll_rate", "pitch_rate")
 AXES = ("roll", "pitch", "throttle", "yaw")

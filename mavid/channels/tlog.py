@@ -8,7 +8,7 @@ import numpy as np
 
 from mavid.channels.clock import boot_to_arrival
 from mavid.channels.mavlink import (
-    ATTITUDE_FIELDS,
+    ATTITUDE_RESPONSES,
     POSITION_FIELDS,
     POSITION_MESSAGES,
     RC_MESSAGES,
@@ -32,6 +32,7 @@ class TlogSources(Sources):
     STICK_MSGS = "RC_CHANNELS, RC_CHANNELS_RAW, MANUAL_CONTROL (from the vehicle / for it)"
     RESP_MSGS = {
         "roll": "ATTITUDE", "pitch": "ATTITUDE", "yaw_rate": "ATTITUDE",
+        "roll_rate": "ATTITUDE", "pitch_rate": "ATTITUDE",
         "altitude": "GLOBAL_POSITION_INT, LOCAL_POSITION_NED, VFR_HUD",
         "climb_rate": "GLOBAL_POSITION_INT, LOCAL_POSITION_NED, VFR_HUD",
         "vx": "LOCAL_POSITION_NED or GLOBAL_POSITION_INT with ATTITUDE",
@@ -132,10 +133,11 @@ class TlogSources(Sources):
 
     def response_candidates(self, name: str) -> list[Series]:
         out: list[Series] = []
-        if name in ATTITUDE_FIELDS:
+        if name in ATTITUDE_RESPONSES:
             att = self.tab("ATTITUDE")
             if att is not None:
-                out.append(self.series(att, *attitude_response(name, att[ATTITUDE_FIELDS[name]])))
+                field = ATTITUDE_RESPONSES[name]
+                out.append(self.series(att, *attitude_response(name, att[field])))
         elif name in ("altitude", "climb_rate"):
             for typ in POSITION_MESSAGES:
                 tab = self.tab(typ)

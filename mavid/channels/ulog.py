@@ -10,12 +10,20 @@ from mavid.channels.series import Series, clean
 from mavid.channels.sources import Sources, heading_frame
 from mavid.logs.flightlog import FlightLog, MessageTable
 
+#: body-rate channel -> (vehicle_angular_velocity.xyz index, vehicle_attitude field (old),
+#: control_state field (pre-2018)), all rad/s
+_BODY_RATE = {"roll_rate": (0, "rollspeed", "roll_rate"),
+              "pitch_rate": (1, "pitchspeed", "pitch_rate"),
+              "yaw_rate": (2, "yawspeed", "yaw_rate")}
+
 
 class UlogSources(Sources):
     STICK_MSGS = "manual_control_setpoint, input_rc"
     RESP_MSGS = {
         "roll": "vehicle_attitude, control_state", "pitch": "vehicle_attitude, control_state",
         "yaw_rate": "vehicle_angular_velocity, vehicle_attitude.yawspeed, control_state",
+        "roll_rate": "vehicle_angular_velocity, vehicle_attitude.rollspeed, control_state",
+        "pitch_rate": "vehicle_angular_velocity, vehicle_attitude.pitchspeed, control_state",
         "altitude": "vehicle_local_position", "climb_rate": "vehicle_local_position",
         "vx": "vehicle_local_position with vehicle_attitude",
         "vy": "vehicle_local_position with vehicle_attitude",
@@ -80,12 +88,13 @@ class UlogSources(Sources):
                 out.append(clean(self.time(att[0]), np.degrees(att[0][name]),
                                   f"{att[1]}.q -> {name}"))
             return out
-        if name == "yaw_rate":
+        if name in _BODY_RATE:  # [deg/s]
+            i, att_f, cs_f = _BODY_RATE[name]
             av = self.tab("vehicle_angular_velocity")
-            if av is not None and "xyz[2]" in av.fields:
-                out.append(clean(self.time(av), np.degrees(av["xyz[2]"]),
-                                  "vehicle_angular_velocity.xyz[2]"))
-            for tname, f in (("vehicle_attitude", "yawspeed"), ("control_state", "yaw_rate")):
+            if av is not None and f"xyz[{i}]" in av.fields:
+                out.append(clean(self.time(av), np.degrees(av[f"xyz[{i}]"]),
+                                  f"vehicle_angular_velocity.xyz[{i}]"))
+            for tname, f in (("vehicle_attitude", att_f), ("control_state", cs_f)):
                 tab = self.tab(tname)
                 if not out and tab is not None and f in tab.fields:
                     out.append(clean(self.time(tab), np.degrees(tab[f]), f"{tname}.{f}"))

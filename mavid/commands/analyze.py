@@ -14,7 +14,7 @@ import json
 import sys
 from pathlib import Path
 
-from mavid.channels import CHANNELS, TEXT_CHANNEL
+from mavid.channels import CHANNELS, RATE_CHANNELS, TEXT_CHANNEL
 
 HELP = "identify T, zeta, k and delay of every excited channel in a flight log"
 LARGE_LOG_BYTES = 50_000_000  # a progress bar is shown on a terminal for larger logs
@@ -31,7 +31,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("log", help="flight log: .tlog, DataFlash .bin/.px4log, .ulg or a "
                                     "three-column t y u text trial (format read from content)")
     parser.add_argument("--channel", nargs="+", metavar="NAME",
-                        choices=(*CHANNELS, TEXT_CHANNEL),
+                        choices=(*CHANNELS, *RATE_CHANNELS, TEXT_CHANNEL),
                         help=f"channels to analyse (default all): {', '.join(CHANNELS)}")
     parser.add_argument("--t0", type=float, help="analyse from this time [s since log start]")
     parser.add_argument("--t1", type=float, help="analyse up to this time [s since log start]")
