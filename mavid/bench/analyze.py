@@ -133,7 +133,7 @@ def write_synthetic_flight(path: str | Path, duration: float, *, seed: int = 0,
         if i % int(rate_hz) == 0:
             # quad, MAV_AUTOPILOT_GENERIC (its channels are plain second-order links, not an
             # ArduPilot's mode physics: mavid.modes takes every channel as a link), armed
-            add(veh, veh.heartbeat_encode(2, 0, 81 | 128, 0, 4, 3), ti)
+            add(veh, veh.heartbeat_encode(2, 0, 81 | 128, 5, 4, 3), ti)
             add(gcs, gcs.heartbeat_encode(6, 8, 0, 0, 0, 3), ti, latency=False)
             if second_vehicle:
                 add(veh2, veh2.heartbeat_encode(2, 12, 81 | 128, 0, 4, 3), ti)
