@@ -4,6 +4,7 @@ pre/post T as lines, and beside it the measured response with the pre and post m
 
 from __future__ import annotations
 
+import io
 from pathlib import Path
 
 import matplotlib
@@ -13,6 +14,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from mavid.channels import Channel  # noqa: E402
+from mavid.console import num  # noqa: E402
 from mavid.drop import DropAnalysis  # noqa: E402
 from mavid.errors import ChannelError  # noqa: E402
 from mavid.identify import Identification  # noqa: E402
@@ -24,8 +26,9 @@ def drop_figure(analysis: DropAnalysis, channels: dict[str, Channel | ChannelErr
     """One row per channel with both pre and post estimates."""
     rows = [s for s in analysis.channels if s.ok and isinstance(channels.get(s.name), Channel)]
     n = max(len(rows), 1)
+    # constrained layout keeps the suptitle clear of the first row (tight_layout does not)
     fig, axes = plt.subplots(n, 2, figsize=(13, 2.6 * n + 0.8), squeeze=False,
-                             gridspec_kw={"width_ratios": [3, 2]})
+                             gridspec_kw={"width_ratios": [3, 2]}, layout="constrained")
     fig.suptitle(f"payload drop at {analysis.t:.2f} s ({analysis.source})", fontsize=11)
     if not rows:
         axes[0, 0].text(0.5, 0.5, "no channel identified on both sides", ha="center")
@@ -41,18 +44,17 @@ def drop_figure(analysis: DropAnalysis, channels: dict[str, Channel | ChannelErr
                          delay=max(pre.delay, 0.0) if np.isfinite(pre.delay) else 0.0,
                          noise_var=pre.residual_rms**2 if np.isfinite(pre.residual_rms)
                          else 0.0)
-        ok = tr.valid
+        ok = tr.valid & np.isfinite(tr.T)
         ax_t.fill_between(tr.t, np.where(ok, tr.T_lo, np.nan), np.where(ok, tr.T_hi, np.nan),
                           color="tab:blue", alpha=0.2, lw=0)
-        ax_t.plot(tr.t, np.where(ok, tr.T, np.nan), color="tab:blue", lw=1, label="online T")
+        # no legend entry for a track that has no point to draw
+        ax_t.plot(tr.t, np.where(ok, tr.T, np.nan), color="tab:blue", lw=1,
+                  label="online T" if ok.any() else "_nolegend_")
         for r, c, lab in ((pre, "tab:green", "batch before"), (post, "tab:red", "batch after")):
-            ax_t.hlines(r.T, r.t_start, r.t_end, color=c, lw=2, label=f"{lab} {r.T:.3g} s")
+            ax_t.hlines(r.T, r.t_start, r.t_end, color=c, lw=2, label=f"{lab} {num(r.T)} s")
         ax_t.axvline(analysis.t, color="k", ls="--", lw=1, label="drop")
         ax_t.axvspan(*analysis.excluded, color="0.85", lw=0)
-        ends = [v for v in (*pre.T_ci, *post.T_ci, pre.T, post.T) if np.isfinite(v)]
-        lo, hi = min(ends), max(ends)
-        span = max(hi - lo, 0.05 * hi)
-        ax_t.set_ylim(lo - 1.5 * span, hi + 1.5 * span)
+        ax_t.set_ylim(*t_limits(pre, post, tr.T[ok]))
         ax_t.set_ylabel(f"{s.name}\nT [s]")
         ax_t.legend(fontsize=7, loc="upper right", ncol=2)
         for r, c, lab in ((pre, "tab:green", "before"), (post, "tab:red", "after")):
@@ -66,12 +68,33 @@ def drop_figure(analysis: DropAnalysis, channels: dict[str, Channel | ChannelErr
         ax_f.legend(fontsize=7, loc="upper right")
     axes[-1, 0].set_xlabel("time since log start [s]")
     axes[-1, 1].set_xlabel("time in the fitted window [s]")
-    fig.tight_layout()
     return fig
 
 
+def t_limits(pre: Identification, post: Identification, track: np.ndarray
+             ) -> tuple[float, float]:
+    """y-limits of a T panel [s]: the batch estimates and intervals with room around them and
+    most of the online track (its 5-95 % range, at most 3x the batch values), never below 0."""
+    ends = [v for v in (*pre.T_ci, *post.T_ci, pre.T, post.T) if np.isfinite(v)]
+    lo, hi = min(ends), max(ends)
+    if track.size:
+        q_lo, q_hi = np.percentile(track, [5, 95])
+        lo, hi = min(lo, max(q_lo, 0.0)), max(hi, min(q_hi, 3.0 * hi))
+    span = max(hi - lo, 0.05 * hi)
+    return max(lo - 0.5 * span, 0.0), hi + 0.5 * span
+
+
 def save_drop_plot(analysis: DropAnalysis, channels: dict[str, Channel | ChannelError],
-                   path: str | Path) -> None:
+                   path: str | Path | io.BytesIO) -> None:
     fig = drop_figure(analysis, channels)
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
+    try:
+        fig.savefig(path, dpi=90)
+    finally:
+        plt.close(fig)
+
+
+def drop_png(analysis: DropAnalysis, channels: dict[str, Channel | ChannelError]) -> bytes:
+    """The figure as PNG bytes (for the HTML report)."""
+    buf = io.BytesIO()
+    save_drop_plot(analysis, channels, buf)
+    return buf.getvalue()

@@ -3,58 +3,88 @@ ground truth {channel: {"before": {T, zeta, k}, "after": {...}}} (the SITL's tru
 
 from __future__ import annotations
 
-from rich.table import Table
+from rich.console import Group
+from rich.markup import escape
+
+from mavid.console import Col, FitTable, num
 
 SITL_NAMES = {"vx": "forward", "vy": "lateral"}  # mavid channel -> SITL truth channel
 
 
 def _g(x: float | None, fmt: str = ".3g") -> str:
-    return "-" if x is None else format(x, fmt)
+    if x is None:
+        return "-"
+    return num(x) if fmt == ".3g" else format(x, fmt)
 
 
 def _ci(c: list | None, fmt: str = ".3g") -> str:
-    """' ±h' with h the 95 % half-width (the intervals are symmetric)."""
+    """The 95 % half-width as '±h' on a line of its own (the intervals are symmetric)."""
     if not c or c[0] is None or c[1] is None:
         return ""
-    return f" ±{format(0.5 * (c[1] - c[0]), fmt)}"
+    return f"\n±{format(0.5 * (c[1] - c[0]), fmt)}"
 
 
 def _pct(x: float | None) -> str:
-    return "-" if x is None else f"{100 * x:+.1f} %"
+    return "-" if x is None else f"{100 * x:+.1f}%"
 
 
-def drop_table(report: dict, truth: dict | None = None) -> Table:
-    """One row per channel: pre and post T, zeta (with CIs), shifts, significance, reading."""
-    title = (f"payload drop at {report['t']:.2f} s ({report['source']}: {report['detail']})")
-    tab = Table(title=title, title_justify="left")
-    for col in ("channel", "T before [s]", "T after [s]", "ΔT", "ζ before", "ζ after", "Δζ",
-                "Δk", "significant", "J2/J1", "payload"):
-        tab.add_column(col)
-    if truth is not None:
-        tab.add_column("truth T, ζ before → after")
-    tab.caption = ("± = 95 % half-width; significant: z-test on T or ζ, both fits trustworthy; "
-                   "J2/J1 = (T2/T1)², payload = 1 - J2/J1")
+# (header, drop priority: 0 = always shown, higher = left out first on a narrow terminal)
+COLUMNS = (("channel", 0), ("T before [s]", 0), ("T after [s]", 0), ("ΔT", 1),
+           ("ζ before", 0), ("ζ after", 0), ("Δζ", 1), ("Δk", 4), ("signif.", 0),
+           ("J2/J1", 3), ("payload", 2))
+
+
+CAPTION = ("± = 95 % half-width; signif.: z-test on T or ζ, both fits trustworthy; "
+           "J2/J1 = (T2/T1)², payload = 1 - J2/J1")
+
+
+def row(c: dict) -> list[str]:
+    """The cells of one channel (plain text; an interval on a second line)."""
+    if "error" in c:
+        pre, post = c.get("pre", {}), c.get("post", {})
+        return [c["name"], _g(pre.get("T")), _g(post.get("T")), "-",
+                _g(pre.get("zeta"), ".3f"), _g(post.get("zeta"), ".3f"), "-", "-",
+                "n/a", "-", "-"]
+    pre, post, sh, ph = c["pre"], c["post"], c["shift"], c["physical"]
+    return [c["name"], _g(pre["T"]) + _ci(pre["T_ci"], ".2g"),
+            _g(post["T"]) + _ci(post["T_ci"], ".2g"), _pct(sh["T"]),
+            _g(pre["zeta"], ".3f") + _ci(pre["zeta_ci"], ".2g"),
+            _g(post["zeta"], ".3f") + _ci(post["zeta_ci"], ".2g"), _pct(sh["zeta"]),
+            _pct(sh["k"]), "yes" if c["significant"] else "no",
+            _g(ph["inertia_ratio"], ".3f"), _pct(ph["payload_fraction"])[1:]]
+
+
+def truth_row(name: str, truth: dict) -> list[str]:
+    """The SITL's true values of one channel in the columns of `row` (plain text)."""
+    tc = truth.get(SITL_NAMES.get(name, name))
+    if tc is None:
+        return ["  truth"] + ["-"] * (len(COLUMNS) - 1)
+    b, a = tc["before"], tc["after"]
+    cells = ["  truth", num(b["T"]), num(a["T"]), _pct((a["T"] - b["T"]) / b["T"]),
+             f"{b['zeta']:.3f}", f"{a['zeta']:.3f}",
+             _pct((a["zeta"] - b["zeta"]) / b["zeta"]), _pct((a["k"] - b["k"]) / b["k"]), "",
+             f"{(a['T'] / b['T']) ** 2:.3f}", f"{100 * (1 - (a['T'] / b['T']) ** 2):.1f}%"]
+    return cells
+
+
+def drop_table(report: dict, truth: dict | None = None) -> Group:
+    """One row per channel: pre and post T, zeta (with CIs), shifts, significance, reading;
+    with `truth` a dim 'truth' row under each channel; channels that could not be compared
+    are listed under the table with the reason."""
+    title = f"payload drop at {report['t']:.2f} s ({report['source']}: {report['detail']})"
+    body = []
+    errors = []
     for c in report["channels"]:
-        row = [c["name"]]
-        if "error" in c:
-            pre, post = c.get("pre", {}), c.get("post", {})
-            row += [_g(pre.get("T")), _g(post.get("T")), "-", _g(pre.get("zeta"), ".3f"),
-                    _g(post.get("zeta"), ".3f"), "-", "-", "no", c["error"][:60], ""]
-        else:
-            pre, post, sh, ph = c["pre"], c["post"], c["shift"], c["physical"]
-            row += [_g(pre["T"]) + _ci(pre["T_ci"], ".2g"),
-                    _g(post["T"]) + _ci(post["T_ci"], ".2g"),
-                    _pct(sh["T"]), _g(pre["zeta"], ".3f") + _ci(pre["zeta_ci"], ".2g"),
-                    _g(post["zeta"], ".3f") + _ci(post["zeta_ci"], ".2g"), _pct(sh["zeta"]),
-                    _pct(sh["k"]), "yes" if c["significant"] else "no",
-                    _g(ph["inertia_ratio"], ".3f"), _pct(ph["payload_fraction"])[1:]]
+        body.append(row(c))
         if truth is not None:
-            tc = truth.get(SITL_NAMES.get(c["name"], c["name"]))
-            row.append("-" if tc is None else
-                       f"{tc['before']['T']:.3f}, {tc['before']['zeta']:.3f} → "
-                       f"{tc['after']['T']:.3f}, {tc['after']['zeta']:.3f}")
-        tab.add_row(*row)
-    return tab
+            body.append([f"[dim]{x}[/dim]" if x else "" for x in truth_row(c["name"], truth)])
+        if "error" in c:
+            errors.append(f"  [yellow]{escape(c['name'])}[/yellow]: not compared: "
+                          f"{escape(c['error'])}")
+    caption = CAPTION
+    spec = [Col(h, drop=p, wrap=h not in ("channel", "signif."), justify="left")
+            for h, p in COLUMNS]
+    return Group(FitTable(spec, body, title=title, caption=caption), *errors)
 
 
 def readings(report: dict) -> list[str]:

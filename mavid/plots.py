@@ -13,6 +13,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from mavid.analysis import AnalysisReport, ChannelResult  # noqa: E402
+from mavid.console import num  # noqa: E402
 
 
 def analysis_figure(report: AnalysisReport):
@@ -20,7 +21,9 @@ def analysis_figure(report: AnalysisReport):
     (orange, dashed), stick u on the right axis (red); identified segments shaded."""
     rows = [c for c in report.channels if c.channel is not None]
     n = max(len(rows), 1)
-    fig, axes = plt.subplots(n, 1, figsize=(11, 2.6 * n + 0.6), squeeze=False)
+    # constrained layout keeps the suptitle clear of the first panel (tight_layout does not)
+    fig, axes = plt.subplots(n, 1, figsize=(11, 2.6 * n + 0.6), squeeze=False,
+                             layout="constrained")
     fig.suptitle(f"{Path(report.path).name} ({report.format}, {report.duration:.0f} s)",
                  fontsize=11)
     if not rows:
@@ -29,7 +32,6 @@ def analysis_figure(report: AnalysisReport):
     for ax, cr in zip(axes[:, 0], rows, strict=False):
         _channel_axes(ax, cr)
     axes[-1, 0].set_xlabel("time since log start [s]")
-    fig.tight_layout()
     return fig
 
 
@@ -52,8 +54,8 @@ def _channel_axes(ax, cr: ChannelResult) -> None:
     if res is not None and res.t is not None:
         ax.plot(res.t, res.y, color="tab:blue", lw=1.0, label="y (segment)")
         ax.plot(res.t, res.y_model, color="tab:orange", lw=1.3, ls="--", label="y model")
-        title = (f"{cr.name}: T={res.T:.3g} s  ζ={res.zeta:.2f}  k={res.k:.3g}  "
-                 f"delay={res.delay:.3f} s  fit={res.fit_percent:.0f} %")
+        title = (f"{cr.name}: T={num(res.T)} s  ζ={num(res.zeta)}  k={num(res.k)} "
+                 f"{ch.y_unit}/stick  delay={res.delay:.3f} s  fit={res.fit_percent:.0f} %")
         if not res.trustworthy:
             title += "  (untrustworthy)"
     else:
@@ -78,20 +80,16 @@ def _channel_axes(ax, cr: ChannelResult) -> None:
     ax.legend(h1 + h2, l1 + l2, fontsize=7, loc="upper right")
 
 
-def save_analysis_plot(report: AnalysisReport, path: str | Path) -> None:
+def save_analysis_plot(report: AnalysisReport, path: str | Path | io.BytesIO) -> None:
     fig = analysis_figure(report)
     try:
-        fig.savefig(path, dpi=90)
+        fig.savefig(path, dpi=90)  # BytesIO: PNG (savefig.format)
     finally:
         plt.close(fig)
 
 
 def analysis_png(report: AnalysisReport) -> bytes:
     """The figure as PNG bytes (for the HTML report)."""
-    fig = analysis_figure(report)
     buf = io.BytesIO()
-    try:
-        fig.savefig(buf, format="png", dpi=90)
-    finally:
-        plt.close(fig)
+    save_analysis_plot(report, buf)
     return buf.getvalue()

@@ -79,10 +79,15 @@ def test_the_table_shows_truth_beside_the_estimates(drop_flights):
     from rich.console import Console
 
     _, truth, log, chans = drop_flights[0]
-    con = Console(width=200, record=True)
-    con.print(drop_table(drop_report(log, chans), truth["channels"]))
-    text = con.export_text()
-    assert "roll" in text and "0.250, 0.500" in text and "event" in text
+    for width in (200, 80):  # a truth row under each channel, also on a narrow terminal
+        con = Console(width=width, record=True)
+        con.print(drop_table(drop_report(log, chans), truth["channels"]))
+        text = con.export_text()
+        lines = text.splitlines()
+        assert max(len(x.rstrip()) for x in lines) <= width
+        i = next(i for i, x in enumerate(lines) if " roll " in f" {x} ")
+        truth_line = next(x for x in lines[i:] if "truth" in x)
+        assert "0.250" in truth_line and "0.500" in truth_line and "event" in text
 
 
 def _event_log(events: list[LogEvent], params: dict | None = None) -> FlightLog:
