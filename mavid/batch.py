@@ -29,8 +29,20 @@ COLUMNS = ("file", "sha256", "sysid", "vehicle_type", "format", "duration", "cha
            "shift_zeta", "shift_k", "significant", "trustworthy", "error")
 
 
+def is_batch_output(path: str) -> bool:
+    """A CSV that an earlier `mavid batch` wrote (its header is our columns): not a log."""
+    if not path.lower().endswith(".csv"):
+        return False
+    try:
+        with open(path, encoding="utf-8", errors="replace") as fh:
+            return fh.readline().strip() == ",".join(COLUMNS)
+    except OSError:
+        return False
+
+
 def discover(paths: Iterable[str]) -> list[str]:
-    """Files named directly, found recursively in directories, or matched by globs."""
+    """Files named directly, found recursively in directories, or matched by globs (less the
+    CSV tables an earlier batch wrote there)."""
     out: set[str] = set()
     for p in paths:
         matches = glob.glob(p, recursive=True) if any(c in p for c in "*?[") else [p]
@@ -39,11 +51,12 @@ def discover(paths: Iterable[str]) -> list[str]:
         for m in matches:
             if os.path.isdir(m):
                 for root, _, files in os.walk(m):
-                    out.update(os.path.join(root, f) for f in files
-                               if f.lower().endswith(LOG_SUFFIXES)
-                               and not f.endswith(".truth.json"))
+                    found = (os.path.join(root, f) for f in files
+                             if f.lower().endswith(LOG_SUFFIXES))
+                    out.update(q for q in found if not is_batch_output(q))
             elif os.path.exists(m):
-                out.add(m)
+                if m == p or not is_batch_output(m):  # named outright: the user's choice
+                    out.add(m)
             else:
                 raise MavidError(f"{m}: no such file")
     return sorted(out)
@@ -232,7 +245,7 @@ def run_dask(paths: list[str], scheduler: str) -> Iterator[list[dict]]:
         raise MavidError("--scheduler needs dask.distributed: pip install 'mavid[dask]'") from exc
     try:
         client = Client(scheduler, timeout=10)
-    except OSError as exc:
+    except (OSError, ValueError) as exc:  # ValueError: an address dask cannot parse
         raise MavidError(f"cannot reach the Dask scheduler at {scheduler}: {exc}") from exc
     try:
         futures = client.map(process, paths, pure=False)

@@ -11,10 +11,10 @@ offset is also beyond 3 standard errors of the vehicle's own median (its log-to-
 
 from __future__ import annotations
 
-import base64
 import io
 import json
 import math
+import re
 from collections import defaultdict
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -161,56 +161,111 @@ def build(rows: list[dict]) -> FleetReport:
     return FleetReport(len(files), len(errors), errors, stats, groups)
 
 
+def natural_key(text: str) -> list:
+    """Sort key that puts 'sysid 2' before 'sysid 10'."""
+    return [int(p) if p.isdigit() else p for p in re.split(r"(\d+)", text)]
+
+
+def label(name: str) -> str:
+    """A vehicle or airframe name for people: 'type 2' -> 'quadrotor (2)' (MAV_TYPE), and
+    'sysid None' / 'type None' (a log that did not say) -> 'no sysid' / 'no type'."""
+    if name in ("sysid None", "type None"):
+        return "no " + name.split()[0]
+    m = re.fullmatch(r"type (\d+)", name)
+    if m:
+        from pymavlink.dialects.v20.common import enums
+
+        e = enums["MAV_TYPE"].get(int(m.group(1)))
+        if e is not None:
+            return f"{e.name.removeprefix('MAV_TYPE_').lower().replace('_', ' ')} ({m.group(1)})"
+    return name
+
+
+def ordered(stats: list[VehicleStat]) -> list[VehicleStat]:
+    """Vehicles by airframe, then vehicle, numbers in numeric order."""
+    return sorted(stats, key=lambda s: (natural_key(s.airframe), natural_key(s.vehicle)))
+
+
 def plot(report: FleetReport, path: str | None = None) -> bytes:
-    """Strip plots of each channel's T and zeta by vehicle, outliers in red; PNG bytes."""
+    """Strip plots of each channel's T and zeta per vehicle (the median over its logs),
+    grouped and coloured by airframe with each airframe's median as a line, outliers ringed
+    in red; PNG bytes (also written to `path`)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.lines import Line2D
 
     chans = sorted({s.channel for s in report.stats})
-    fig, axes = plt.subplots(len(chans) or 1, 2, figsize=(11, 2.4 * max(len(chans), 1)),
-                             squeeze=False)
+    frames = sorted({s.airframe for s in report.stats}, key=natural_key)
+    palette = [f"C{i}" for i in range(10) if i != 3]  # C3 (red) marks outliers
+    colour = {a: palette[i % len(palette)] for i, a in enumerate(frames)}
+    n = max(len(chans), 1)
+    fig, axes = plt.subplots(n, 2, figsize=(12, 2.6 * n + 1.0), squeeze=False,
+                             layout="constrained")
+    fig.suptitle(f"fleet: {report.n_logs} logs; each point one vehicle's median", fontsize=11)
+    handles = {}
     for i, ch in enumerate(chans):
-        ss = [s for s in report.stats if s.channel == ch]
+        ss = ordered([s for s in report.stats if s.channel == ch])
         for j, p in enumerate(("T", "zeta")):
             ax = axes[i][j]
             for k, s in enumerate(ss):
-                bad = p in s.outlier
-                ax.plot(k, s.values[p], "o", color="tab:red" if bad else "tab:blue")
-            ax.set_xticks(range(len(ss)), [s.vehicle.replace("sysid ", "") for s in ss],
-                          fontsize=7)
+                h = ax.plot(k, s.values[p], "o", color=colour[s.airframe], ms=5)[0]
+                handles.setdefault(label(s.airframe), h)
+                if p in s.outlier:
+                    handles.setdefault("outlier", ax.plot(
+                        k, s.values[p], "o", mfc="none", mec="tab:red", ms=11, mew=1.5)[0])
+            for a in frames:  # each airframe's median over the x range of its vehicles
+                ks = [k for k, s in enumerate(ss) if s.airframe == a]
+                if ks and (a, ch) in report.groups:
+                    ax.hlines(report.groups[(a, ch)][p][0], ks[0] - 0.4, ks[-1] + 0.4,
+                              color=colour[a], lw=1, ls="--")
+                    handles.setdefault("airframe median", Line2D([], [], color="0.4", lw=1,
+                                                                 ls="--"))
+            ax.set_xticks(range(len(ss)), [label(s.vehicle).replace("sysid ", "")
+                                           for s in ss], fontsize=7)
+            ax.set_xlim(-0.6, max(len(ss) - 0.4, 0.6))
             ax.set_ylabel(f"{ch} {p}" + (" [s]" if p == "T" else ""))
-            if ss:
-                med = report.groups[(ss[0].airframe, ch)][p][0]
-                ax.axhline(med, color="0.6", lw=0.8)
-    axes[-1][0].set_xlabel("vehicle (sysid)")
-    axes[-1][1].set_xlabel("vehicle (sysid)")
-    fig.tight_layout()
+    for ax in axes[-1]:
+        ax.set_xlabel("vehicle (sysid), grouped by airframe (colour)")
+    if handles:
+        fig.legend(list(handles.values()), list(handles), loc="outside lower center",
+                   ncol=min(len(handles), 6), fontsize=8)
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=90)
     plt.close(fig)
     data = buf.getvalue()
     if path:
-        Path(path).write_bytes(data)
+        from mavid.cli_checks import write_file
+
+        write_file(path, data, "--plot")
     return data
 
 
+def fmt(x: float | None, spec: str = ".4g") -> str:
+    """A number for a table; '-' for a missing or undefined one (NaN)."""
+    return "-" if x is None or not math.isfinite(x) else format(x, spec)
+
+
+TABLE_COLUMNS = ("vehicle", "airframe", "channel", "logs", "T [s]", "zeta", "k", "z(T)",
+                 "z(zeta)", "z(k)", "outlier in")
+
+
+def table_rows(report: FleetReport) -> list[list[str]]:
+    """The fleet table as plain strings, vehicles in natural order."""
+    return [[label(s.vehicle), label(s.airframe), s.channel, str(s.n_logs),
+             fmt(s.values["T"]), fmt(s.values["zeta"]), fmt(s.values["k"]),
+             fmt(s.z.get("T"), "+.2f"), fmt(s.z.get("zeta"), "+.2f"), fmt(s.z.get("k"), "+.2f"),
+             ", ".join(s.outlier)] for s in ordered(report.stats)]
+
+
+Z_NOTE = ("z = robust z-score within the airframe (0.6745 (x - median) / MAD); '-' where the "
+          "airframe has fewer than 3 vehicles; outlier: |z| > 3.5 and beyond 3 standard errors "
+          "of the vehicle's own median")
+
+
 def html(report: FleetReport, png: bytes) -> str:
-    rows = "".join(
-        f"<tr class='{'bad' if s.outlier else ''}'><td>{s.vehicle}</td><td>{s.airframe}</td>"
-        f"<td>{s.channel}</td><td>{s.n_logs}</td>"
-        + "".join(f"<td>{s.values[p]:.4g}</td><td>{s.z.get(p, math.nan):.2f}</td>"
-                  for p in PARAMS)
-        + f"<td>{', '.join(s.outlier)}</td></tr>" for s in report.stats)
-    errs = "".join(f"<li>{f}: {e}</li>" for f, e in report.errors)
-    img = base64.b64encode(png).decode()
-    return (
-        "<!doctype html><meta charset='utf-8'><title>mavid fleet report</title>"
-        "<style>body{font-family:sans-serif}td,th{padding:2px 6px}.bad{background:#fdd}"
-        "</style>"
-        f"<h1>mavid fleet report</h1><p>{report.n_logs} logs, {report.n_errors} failed.</p>"
-        "<table border=1 cellspacing=0><tr><th>vehicle</th><th>airframe</th><th>channel</th>"
-        "<th>logs</th><th>T</th><th>z</th><th>zeta</th><th>z</th><th>k</th><th>z</th>"
-        f"<th>outlier in</th></tr>{rows}</table>"
-        f"<img src='data:image/png;base64,{img}'><h2>Failed logs</h2><ul>{errs}</ul>")
+    """`mavid fleet-report --html`: one self-contained file (mavid.html_report.FLEET_SECTIONS)."""
+    from mavid.html_report import fleet_html
+
+    return fleet_html(report, png)

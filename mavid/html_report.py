@@ -148,3 +148,33 @@ def analysis_html(report) -> str:
              + (f", vehicle system {d['sysid']}" if d.get("sysid") is not None else "")
              + f"; parsed {esc(d['parse'])}.</p>")
     return render(report, ANALYSIS_SECTIONS, f"mavid analyze: {Path(d['file']).name}", intro)
+
+
+# -- mavid fleet-report -------------------------------------------------------------------------
+def fleet_section(ctx) -> Section:
+    """The per-vehicle table (outliers highlighted) and the strip plots."""
+    from mavid.fleet import TABLE_COLUMNS, Z_NOTE, ordered, table_rows
+
+    report, png = ctx
+    classes = ["bad" if s.outlier else "" for s in ordered(report.stats)]
+    body = (f"<p>{report.n_logs} logs, {report.n_errors} failed.</p>"
+            + table(TABLE_COLUMNS, table_rows(report), classes, "fleet")
+            + f"<p class='caption'>{esc(Z_NOTE)}</p>"
+            + figure(png, "T and zeta per vehicle, grouped by airframe"))
+    return Section("fleet", "Vehicles", body)
+
+
+def fleet_errors_section(ctx) -> Section | None:
+    report, _ = ctx
+    if not report.errors:
+        return None
+    items = "".join(f"<li>{esc(f)}: {esc(e)}</li>" for f, e in report.errors)
+    return Section("errors", "Failed logs", f"<ul>{items}</ul>")
+
+
+FLEET_SECTIONS: list[SectionFn] = [fleet_section, fleet_errors_section]
+
+
+def fleet_html(report, png: bytes) -> str:
+    """`mavid fleet-report --html`: every section of FLEET_SECTIONS in one file."""
+    return render((report, png), FLEET_SECTIONS, "mavid fleet report")

@@ -85,6 +85,8 @@ def run(args: argparse.Namespace) -> int:
             sc = resolve(name)
             print(f"{name:16s} {sc.description}")
         return 0
+    if args.seed < 0:
+        raise DataError(f"--seed {args.seed}: must be an integer >= 0 (e.g. --seed 0)")
     sc = resolve(args.scenario)
     if args.drop_time is not None:
         sc = sc.with_(drop_time=args.drop_time if args.drop_time >= 0 else None)
@@ -106,16 +108,21 @@ def run(args: argparse.Namespace) -> int:
     ap = Autopilot(sc, seed=args.seed, sysid=args.sysid, compid=args.compid, pilot=args.pilot,
                    start_time=time.time())
     links: list = []
+    what = ""
     try:
         if not args.no_udp:
             for host, port in args.udp_out or [("127.0.0.1", 14550), ("127.0.0.1", 14540)]:
+                what = f"UDP output to {host}:{port}"
                 links.append(UdpOut(host, port))
         if args.tcp:
+            what = f"TCP server on {args.bind}:{args.tcp}"
             links.append(TcpServer(args.bind, args.tcp))
     except OSError as exc:
         for link in links:
             link.close()
-        raise DataError(f"cannot open network link: {exc.strerror or exc}") from None
+        hint = (" (another SITL running? choose a free port with --tcp PORT, or --tcp 0 for "
+                "none)" if what.startswith("TCP") else "")
+        raise DataError(f"cannot open the {what}: {exc.strerror or exc}{hint}") from None
     duration = args.duration if args.duration is not None else (
         sc.duration if args.tlog else None)
     sim = Simulator(ap, links, speedup=args.speedup, tlog=args.tlog, duration=duration,

@@ -86,7 +86,7 @@ def test_fleet_report_flags_heavy_vehicle(fleet):
     assert res.returncode == 0, res.stderr
     doc = json.loads(res.stdout)
     assert any(v["outlier"] for v in doc["vehicles"])
-    assert Path(d / "fleet.html").read_text().startswith("<!doctype html>")
+    assert Path(d / "fleet.html").read_text().lower().startswith("<!doctype html>")
 
 
 def test_batch_cli(fleet, tmp_path):

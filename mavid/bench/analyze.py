@@ -175,8 +175,10 @@ def run(args: argparse.Namespace) -> int:
     from rich.table import Table
 
     from mavid.analysis import analyze_log
+    from mavid.cli_checks import seed
     from mavid.errors import DataError
 
+    seed(args.seed)
     if not args.synthetic_hours > 0:
         raise DataError("--synthetic-hours must be > 0")
     con = Console(width=None if sys.stdout.isatty() else 120)
@@ -184,15 +186,19 @@ def run(args: argparse.Namespace) -> int:
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(args.keep) if args.keep else Path(tmp) / "synthetic.tlog"
         tic = time.perf_counter()
+        err = Console(stderr=True, highlight=False)
         if args.keep and path.exists():
             con.print(f"reusing {path}")
         else:
-            flight = write_synthetic_flight(path, duration, seed=args.seed)
+            with err.status(f"generating {args.synthetic_hours:g} h of synthetic 50 Hz "
+                            "telemetry (not timed) ..."):
+                flight = write_synthetic_flight(path, duration, seed=args.seed)
             con.print(f"wrote {path.name}: {flight.n_messages} messages, "
                       f"{path.stat().st_size / 1e6:.1f} MB in {time.perf_counter() - tic:.1f} s "
                       "(generation is not timed below)")
         tic = time.perf_counter()
-        report = analyze_log(path)
+        with err.status(f"mavid analyze {path.name} (timed) ..."):
+            report = analyze_log(path)
         total = time.perf_counter() - tic
         size = path.stat().st_size
 

@@ -177,8 +177,10 @@ def run(args: argparse.Namespace) -> int:
     from rich.console import Console
     from rich.table import Table
 
+    from mavid.cli_checks import seed
     from mavid.logs.tlog import read_tlog, read_tlog_reference
 
+    seed(args.seed)
     console = Console()
     tmp = None
     if args.synthetic:

@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 from rich.table import Table
 
+from mavid.cli_checks import seed
 from mavid.console import console as make_console
 from mavid.errors import MavidError
 from mavid.experiment import ATTEMPTS, OPERATORS, SUBSTEPS, T_TRUE, ZETAS, paper_trials
@@ -163,6 +164,7 @@ def run(args: argparse.Namespace) -> int:
     if bad:
         raise MavidError(f"unknown method(s) {', '.join(bad)}; choose from "
                          f"{', '.join(BENCH_METHODS)}")
+    seed(args.seed)
     if args.substeps < 1:
         raise MavidError("--substeps must be >= 1")
     if args.trials < 1:

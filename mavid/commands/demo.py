@@ -29,11 +29,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     import sitl
     from mavid.analysis import add_section, analyze_log
+    from mavid.cli_checks import seed
     from mavid.commands.analyze import print_table
     from mavid.console import console
     from mavid.drop_render import drop_table, readings
     from mavid.errors import DataError
 
+    seed(args.seed)
     out = Path(args.out)
     try:
         out.mkdir(parents=True, exist_ok=True)

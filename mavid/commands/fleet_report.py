@@ -4,15 +4,16 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 
-from rich.table import Table
-
-from mavid.console import console
-from mavid.fleet import build, html, load_rows, plot
+from mavid.cli_checks import output_file, write_file
+from mavid.console import Col, FitTable, console
+from mavid.fleet import TABLE_COLUMNS, Z_NOTE, build, html, load_rows, ordered, plot, table_rows
 
 HELP = "summarise a batch output: per-airframe T/zeta/k spread, outlier vehicles, trends"
+# drop priority of each column on a narrow terminal (0: always shown)
+PRIORITY = {"vehicle": 0, "airframe": 1, "channel": 0, "logs": 3, "T [s]": 0, "zeta": 0,
+            "k": 2, "z(T)": 1, "z(zeta)": 1, "z(k)": 4, "outlier in": 0}
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -23,25 +24,24 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    for flag in ("--plot", "--html"):  # before the work, not after it
+        if getattr(args, flag[2:]):
+            output_file(getattr(args, flag[2:]), flag)
     rep = build(load_rows(args.out))
     if args.json:
         json.dump(rep.to_dict(), sys.stdout)
         print()
     else:
-        t = Table(title=f"fleet: {rep.n_logs} logs, {rep.n_errors} failed")
-        for c in ("vehicle", "airframe", "channel", "logs", "T [s]", "zeta", "k", "z(T)",
-                  "z(zeta)", "outlier"):
-            t.add_column(c)
-        for s in rep.stats:
-            z = [s.z.get(p, math.nan) for p in ("T", "zeta")]
-            t.add_row(s.vehicle, s.airframe, s.channel, str(s.n_logs), f"{s.values['T']:.4g}",
-                      f"{s.values['zeta']:.4g}", f"{s.values['k']:.4g}", f"{z[0]:.2f}",
-                      f"{z[1]:.2f}", "[red]" + ", ".join(s.outlier) + "[/red]" if s.outlier
-                      else "")
-        console().print(t)
+        bad = {i for i, s in enumerate(ordered(rep.stats)) if s.outlier}
+        body = [[f"[red]{c}[/red]" if i in bad and c else c for c in r]
+                for i, r in enumerate(table_rows(rep))]
+        cols = [Col(c, drop=PRIORITY[c], wrap=c in ("airframe", "outlier in"),
+                    justify="right" if c.startswith(("z(", "logs")) else "left")
+                for c in TABLE_COLUMNS]
+        console().print(FitTable(cols, body, title=f"fleet: {rep.n_logs} logs, "
+                                                   f"{rep.n_errors} failed", caption=Z_NOTE))
     if args.plot or args.html:
         png = plot(rep, args.plot)
         if args.html:
-            with open(args.html, "w", encoding="utf-8") as fh:
-                fh.write(html(rep, png))
+            write_file(args.html, html(rep, png), "--html")
     return 0

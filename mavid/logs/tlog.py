@@ -29,7 +29,6 @@ modules (see mavid.logs.mavlink_dialect).
 from __future__ import annotations
 
 import os
-import sys
 from collections import Counter
 from collections.abc import Iterable
 from dataclasses import dataclass, field
@@ -376,12 +375,32 @@ class _NoBar:
         return None
 
 
-def _progress(progress: bool, total: int, desc: str):
-    if not progress:
-        return _NoBar()  # spares the tqdm import (~40 ms) on the first call
-    from tqdm import tqdm
+class _Bar:
+    """A rich progress bar on stderr over the parse stages (rich is a declared dependency)."""
 
-    return tqdm(total=total, desc=desc, unit="step", file=sys.stderr, leave=False)
+    def __init__(self, total: int, desc: str) -> None:
+        from rich.console import Console
+        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn
+
+        self._p = Progress(TextColumn("{task.description}"), BarColumn(),
+                           MofNCompleteColumn(), TextColumn("steps"),
+                           console=Console(stderr=True), transient=True)
+        self._task = self._p.add_task(desc, total=total)
+
+    def __enter__(self) -> _Bar:
+        self._p.start()
+        self._p.console.print(f"reading {self._p.tasks[0].description}", highlight=False)
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self._p.stop()
+
+    def update(self, n: int = 1) -> None:
+        self._p.advance(self._task, n)
+
+
+def _progress(progress: bool, total: int, desc: str):
+    return _Bar(total, desc) if progress else _NoBar()
 
 
 def read_tlog(path: str | Path, types: Iterable[str] | None = None,
