@@ -178,7 +178,9 @@ def resolve(scenario: str | Path | Scenario | None) -> Scenario:
         return load_scenario(p)
     bundled = SCENARIO_DIR / f"{scenario}.toml"
     if bundled.exists():
-        return load_scenario(bundled)
+        # named by its place in the package, not this machine's path (truth files get
+        # committed: the same flight must give the same file on every checkout)
+        return load_scenario(bundled).with_(source=f"sitl/scenarios/{scenario}.toml")
     raise DataError(f"unknown scenario {str(scenario)!r}: not a file and not one of the bundled "
                     f"scenarios ({', '.join(list_scenarios())})")
 

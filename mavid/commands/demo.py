@@ -2,7 +2,8 @@
 
 Flies the bundled payload-drop scenario in the SITL (lockstep, no sockets), records the .tlog a
 ground station would have, identifies every channel, reports the payload drop beside the SITL's
-ground truth, and writes the plots and a JSON report into --out (default ./mavid-demo/).
+ground truth, and writes the plots, a JSON report and a self-contained HTML report (open
+report.html in a browser) into --out (default ./mavid-demo/).
 """
 
 from __future__ import annotations
@@ -23,7 +24,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=int, default=0, help="pilot/noise seed (default 0)")
     parser.add_argument("--silent", action="store_true",
                         help="no drop event in the log: the drop must be detected")
-    parser.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
+    parser.add_argument("--no-plots", action="store_true",
+                        help="skip the PNG figures and the HTML report")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -82,6 +84,10 @@ def run(args: argparse.Namespace) -> int:
 
             save_drop_plot(analysis, chans, out / "drop.png")
             written.append(out / "drop.png")
+        from mavid.html_report import analysis_html
+
+        (out / "report.html").write_text(analysis_html(report), encoding="utf-8")
+        written.append(out / "report.html")
     con.print("written: " + ", ".join(str(p) for p in written)
               + f"  ({time.perf_counter() - t_all:.1f} s in all)")
     return 0

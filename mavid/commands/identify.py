@@ -7,8 +7,9 @@ import json
 import math
 import sys
 
-from rich.table import Table
+from rich.markup import escape
 
+from mavid.console import Col, FitTable, num, plural
 from mavid.console import console as make_console
 from mavid.errors import MavidError
 from mavid.identify import INPUT_HOLDS, METHODS, Identification, identify
@@ -47,9 +48,13 @@ def record(path: str, res: Identification) -> dict:
 
 
 def run(args: argparse.Namespace) -> int:
+    if args.method == "paper" and (args.delay is not None or args.max_delay is not None):
+        raise MavidError("--delay/--max-delay: the paper method has no delay (k = 1, no "
+                         "delay, no bias); leave them out or use --method default")
     console = make_console()
     failures = 0
-    table = None if args.json else _table()
+    rows: list[list[str]] = []
+    errors: list[str] = []
     for path in args.files:
         try:
             tr = read_trial(path)
@@ -62,25 +67,39 @@ def run(args: argparse.Namespace) -> int:
             if args.json:
                 print(json.dumps({"file": path, "error": msg}), flush=True)
             else:
-                table.add_row(path, "", "", "", "", "", "", "", f"[red]error: {msg}[/red]")
+                rows.append([path, "", "", "", "", "", "", "", "[red]error (below)[/red]"])
+                errors.append(escape(msg if msg.startswith(path) else f"{path}: {msg}"))
             continue
         if args.json:
             print(json.dumps(record(path, res)), flush=True)
         else:
-            table.add_row(path, f"{res.T:.5g}", f"{res.zeta:.5g}", f"{res.k:.5g}",
-                          f"{res.delay:.4g}", f"{res.fit_percent:.2f}",
-                          f"T {_fmt_ci(res.T_ci)}\nzeta {_fmt_ci(res.zeta_ci)}",
-                          str(res.n_samples), "\n".join(res.warnings) or "ok")
-    if table is not None:
-        console.print(table)
+            fixed = " (fixed)"
+            rows.append([path, num(res.T, 5), num(res.zeta, 5),
+                         num(res.k, 5) + (fixed if "k" in res.fixed else ""),
+                         f"{res.delay:.4f}" + (fixed if "delay" in res.fixed else ""),
+                         f"{res.fit_percent:.2f}",
+                         f"T {_fmt_ci(res.T_ci)}\nζ {_fmt_ci(res.zeta_ci)}",
+                         str(res.n_samples), status(res)])
+    if not args.json:
+        console.print(_table(rows))
+        for line in errors:
+            console.print("  " + line)
     if failures:
-        print(f"{failures} of {len(args.files)} file(s) failed", file=sys.stderr)
+        print(f"{failures} of {plural(len(args.files), 'file')} failed", file=sys.stderr)
     return 1 if failures else 0
 
 
-def _table() -> Table:
-    t = Table(title="mavid identify")
-    for c in ("file", "T [s]", "zeta", "k", "delay [s]", "fit %", "95 % CI", "samples",
-              "warnings"):
-        t.add_column(c)
-    return t
+def status(res: Identification) -> str:
+    """'ok', or 'untrustworthy' / 'ok' followed by the warnings, one per line."""
+    head = "ok" if res.trustworthy else "[yellow]untrustworthy[/yellow]"
+    return "\n".join([head, *(escape(w) for w in res.warnings)])
+
+
+COLUMNS = (("file", 0), ("T [s]", 0), ("ζ", 0), ("k", 0), ("delay [s]", 1), ("fit %", 1),
+           ("95 % CI", 2), ("samples", 3), ("status", 0))
+
+
+def _table(rows: list[list[str]]) -> FitTable:
+    cols = [Col(h, drop=p, wrap=h in ("file", "status", "95 % CI"),
+                justify="right" if h in ("fit %", "samples") else "left") for h, p in COLUMNS]
+    return FitTable(cols, rows, title=f"mavid identify ({plural(len(rows), 'file')})")

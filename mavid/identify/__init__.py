@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from mavid.errors import DataError
 from mavid.identify import oe, paper, robust
 from mavid.identify.checks import as_signals, interval_indices, require_excitation
 from mavid.identify.result import Identification, nrmse_fit
@@ -42,6 +43,11 @@ def identify(t, u, y, method: str = "default", t0: float | None = None, t1: floa
         raise ValueError(f"unknown input_hold {input_hold!r}; choose one of "
                          f"{', '.join(INPUT_HOLDS)}")
     t, u, y, dt = as_signals(t, u, y, name)
+    if delay is not None and not delay >= -dt:  # the model allows down to -1 sample
+        raise DataError(f"{name}: delay {delay:g} s is below the smallest the model allows "
+                        f"(-1 sample = {-dt:g} s)")
+    if max_delay is not None and not max_delay >= 0:
+        raise DataError(f"{name}: max_delay {max_delay:g} s must be >= 0")
     sl = interval_indices(t, t0, t1, name)
     require_excitation(u[sl], name)
     if method == "paper":

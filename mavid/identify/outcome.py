@@ -57,6 +57,8 @@ def quality_warnings(res: Identification) -> None:
                  untrustworthy=False)
     for name, val, ci in (("T", res.T, res.T_ci), ("zeta", res.zeta, res.zeta_ci),
                           ("k", res.k, res.k_ci)):
+        if name in res.fixed:  # held at a set value by the method: no interval to judge
+            continue
         if ci is NAN_CI or not all(math.isfinite(c) for c in ci):
             res.warn(f"{name}: confidence interval could not be computed (ill-conditioned)")
         elif ci[1] - ci[0] <= 1e-9 * abs(val) and res.fit_percent < 99.9:

@@ -98,6 +98,7 @@ def fit(t: np.ndarray, u: np.ndarray, y: np.ndarray, dt: float, sl: slice | None
         fit_percent=nrmse_fit(y[seg], yhat), residual_rms=float(np.sqrt(np.mean(r * r))),
         n_samples=int(idx.size), method="paper", t_start=float(t[i0]), t_end=float(t[i1]),
         t=t[seg], y=y[seg], y_model=yhat, u=u[seg], initial_state="none",
+        fixed=("k", "delay", "bias"),
     )
     quality_warnings(res)
     return res

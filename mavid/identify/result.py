@@ -45,6 +45,9 @@ class Identification:
     # "rest": the window starts in equilibrium (selected by a score test, two fewer
     # parameters); "estimated": the initial state was fitted; "none": not modelled (paper)
     initial_state: str = "estimated"
+    # parameters held at a set value, not estimated (paper: k = 1, no delay, no bias); their
+    # intervals are that value and say nothing about the fit
+    fixed: tuple[str, ...] = ()
     # Not serialised: the model response over the interval, for plots.
     t: np.ndarray | None = field(default=None, repr=False)
     y: np.ndarray | None = field(default=None, repr=False)
@@ -86,6 +89,7 @@ class Identification:
             "t_start": f(self.t_start),
             "t_end": f(self.t_end),
             "initial_state": self.initial_state,
+            "fixed": list(self.fixed),
             "trustworthy": bool(self.trustworthy),
             "warnings": list(self.warnings),
         }
