@@ -6,6 +6,7 @@ from __future__ import annotations
 from rich.markup import escape
 
 from mavid.console import Col, FitTable, num, plural
+from mavid.numfmt import fit_text
 
 
 def _ci(c: list | None, digits: int = 3) -> str:
@@ -15,9 +16,7 @@ def _ci(c: list | None, digits: int = 3) -> str:
 
 
 def _fit(x: float | None) -> str:
-    if x is None:
-        return "-"
-    return "< -999" if x < -999 else f"{x:.1f}"
+    return "-" if x is None else fit_text(x)
 
 
 def _phase(c: dict, drop: dict | None) -> str:

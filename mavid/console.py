@@ -9,6 +9,7 @@ to an ellipsis.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -17,6 +18,8 @@ from rich.console import Console, ConsoleOptions, RenderResult
 from rich.markup import escape
 from rich.table import Table
 from rich.text import Text
+
+from mavid.numfmt import LIMIT, num_text
 
 PIPE_WIDTH = 160
 
@@ -49,6 +52,8 @@ def num(x: float | None, digits: int = 3) -> str:
     """x to `digits` significant digits keeping trailing zeros ("1.00", "0.203", "12.5")."""
     if x is None:
         return "-"
+    if not math.isfinite(x) or abs(x) > LIMIT:
+        return num_text(x)  # "> 1e+06": an absurd magnitude says only "enormous"
     s = format(x, f"#.{digits}g")
     return s if "e" in s else s.rstrip(".")
 

@@ -28,6 +28,12 @@ def _pct(x: float | None) -> str:
     return "-" if x is None else f"{100 * x:+.1f}%"
 
 
+def _share(x: float | None) -> str:
+    """The implied payload fraction 1 - J2/J1, sign kept: negative when T rose (the inertia
+    grew, which a release cannot explain)."""
+    return "-" if x is None else f"{100 * x:.1f}%"
+
+
 # (header, drop priority: 0 = always shown, higher = left out first on a narrow terminal)
 COLUMNS = (("channel", 0), ("T before [s]", 0), ("T after [s]", 0), ("ΔT", 1),
            ("ζ before", 0), ("ζ after", 0), ("Δζ", 1), ("Δk", 4), ("signif.", 0),
@@ -51,7 +57,7 @@ def row(c: dict) -> list[str]:
             _g(pre["zeta"], ".3f") + _ci(pre["zeta_ci"], ".2g"),
             _g(post["zeta"], ".3f") + _ci(post["zeta_ci"], ".2g"), _pct(sh["zeta"]),
             _pct(sh["k"]), "yes" if c["significant"] else "no",
-            _g(ph["inertia_ratio"], ".3f"), _pct(ph["payload_fraction"])[1:]]
+            _g(ph["inertia_ratio"], ".3f"), _share(ph["payload_fraction"])]
 
 
 def truth_row(name: str, truth: dict) -> list[str]:

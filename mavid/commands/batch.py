@@ -32,6 +32,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--resume", action="store_true",
                    help="skip logs already in the output (matched by sha256)")
     p.add_argument("--force", action="store_true", help="overwrite an existing output")
+    p.add_argument("--vehicle-by", choices=("uid", "sysid", "folder"), default="uid",
+                   help="tell vehicles apart by the board's unique id (default; else the "
+                        "sysid, else the folder), by MAVLink sysid, or by the log's folder")
 
 
 def check_output(args: argparse.Namespace) -> list[Path]:
@@ -84,7 +87,7 @@ def run(args: argparse.Namespace) -> int:
                 prog.update(task, rate=f"{t.completed / t.elapsed:.2f}")
 
         rows = run_batch(paths, args.out, jobs=args.jobs, scheduler=args.scheduler,
-                         resume=args.resume, on_result=tick)
+                         resume=args.resume, on_result=tick, vehicle_by=args.vehicle_by)
     files = len({r["file"] for r in rows})
     o = Output(args.out)
     written = ", ".join(str(f) for f in (o.parquet, o.jsonl, o.csv) if f is not None)
