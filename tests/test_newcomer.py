@@ -124,7 +124,7 @@ def test_fleet_report_html_in_missing_directory(capsys, batch_rows):
                    "--html", "/nonexistent")
 
 
-def test_fleet_report_table_says_no_sysid_not_none(batch_rows, capsys):
+def test_fleet_report_table_has_no_none_or_nan(batch_rows, capsys):
     rows = batch_rows.read_text() + json.dumps({"file": "/l/x.bin", "sysid": None,
                                                 "vehicle_type": None, "channel": "roll",
                                                 "phase": "all", "T": 0.3, "zeta": 0.5,
@@ -132,7 +132,7 @@ def test_fleet_report_table_says_no_sysid_not_none(batch_rows, capsys):
     batch_rows.write_text(rows)
     assert main(["fleet-report", str(batch_rows)]) == 0
     out = capsys.readouterr().out
-    assert "None" not in out and "nan" not in out and "no sysid" in out
+    assert "None" not in out and "nan" not in out and "folder /l" in out
     order = [int(m) for m in re.findall(r"sysid (\d+)", out)]
     assert order == sorted(order)
 
