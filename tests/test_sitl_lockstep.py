@@ -196,7 +196,8 @@ def test_python_m_sitl_and_mavid_sim_record(tmp_path, capsys):
     try:
         assert mavid_main(["sim", "--no-udp", "--tcp", str(busy.getsockname()[1]),
                            "--duration", "1"]) == 2
-        assert "cannot open network link" in capsys.readouterr().err
+        err = capsys.readouterr().err
+        assert f"TCP server on 127.0.0.1:{busy.getsockname()[1]}" in err and "--tcp" in err
     finally:
         busy.close()
 
