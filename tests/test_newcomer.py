@@ -57,8 +57,8 @@ def _imports(folder: Path) -> set[str]:
                 names.update(a.name.split(".")[0] for a in node.names)
             elif isinstance(node, ast.ImportFrom) and node.module and not node.level:
                 names.add(node.module.split(".")[0])
-    return names - set(sys.stdlib_module_names) - {"mavid", "sitl", "netutil", "scripted",
-                                                   "conftest"}
+    local = {f.stem for f in folder.rglob("*.py")} | {"mavid", "sitl"}
+    return names - set(sys.stdlib_module_names) - local
 
 
 def _declared(*extras: str) -> set[str]:
