@@ -113,6 +113,9 @@ def test_dataflash_modes_and_acro_rates_log171(refdata):
     ph = flight_phases(log, grid)
     assert ph.known and "EV" in ph.source
     assert ph.intervals[0][0] == pytest.approx(82.844 + 2.0, abs=0.11)
+    # the ACRO flips end in a crash at 239.2 s (11 g) that no land detector reports
+    assert "impacts" in ph.source and ph.intervals[-1][1] < 239.2 - 1.9
+    assert ph.intervals[-1][1] > 230.0
 
 
 def test_ulog_modes_phases_and_time_origin(refdata):
@@ -142,7 +145,9 @@ def test_phases_fallback_excludes_ground_and_gestures():
     ph = flight_phases(log, t, throttle=(t, thr), altitude=(t, alt), armed=(t, t > 5))
     assert ph.known and len(ph.intervals) == 1
     a, b = ph.intervals[0]
-    assert a == pytest.approx(10.1 + 2.0) and b == pytest.approx(49.9 - 2.0)
+    # airborne where the throttle is up and the vehicle 1 m above the takeoff level, less the
+    # 2 s takeoff/landing transients
+    assert a == pytest.approx(12.1 + 2.0) and b == pytest.approx(47.9 - 2.0)
     assert not ph.mask(np.array([8.0]))[0] and ph.mask(np.array([30.0]))[0]
     none = flight_phases(log, t)
     assert not none.known and none.mask(t).all()
