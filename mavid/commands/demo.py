@@ -71,8 +71,7 @@ def run(args: argparse.Namespace) -> int:
         if true_t is not None:
             con.print(f"drop time: {drop['t']:.2f} s ({drop['source']}); SITL truth "
                       f"{true_t:.2f} s (error {drop['t'] - true_t:+.2f} s)")
-    (out / "report.json").write_text(json.dumps(report.to_dict(), indent=2, allow_nan=False),
-                                     encoding="utf-8")
+    (out / "report.json").write_text(stable_json(report.to_dict()), encoding="utf-8")
     written = [out / "report.json"]
     from mavid.frequency.outputs import write_outputs  # responses, before/after, retune
 
@@ -80,6 +79,10 @@ def run(args: argparse.Namespace) -> int:
     for line in freq_lines:
         con.print(line, markup=False, highlight=False)
     written.extend(freq_files)
+    for f in freq_files:
+        if Path(f).suffix == ".json":
+            Path(f).write_text(stable_json(json.loads(Path(f).read_text(encoding="utf-8"))),
+                               encoding="utf-8")
     if not args.no_plots:
         from mavid.plots import save_analysis_plot
 
@@ -97,3 +100,19 @@ def run(args: argparse.Namespace) -> int:
     con.print("written: " + ", ".join(str(p) for p in written)
               + f"  ({time.perf_counter() - t_all:.1f} s in all)")
     return 0
+
+
+def _rounded(obj, digits: int = 10):
+    if isinstance(obj, float):
+        return float(f"{obj:.{digits}g}")
+    if isinstance(obj, dict):
+        return {k: _rounded(v, digits) for k, v in obj.items()}
+    if isinstance(obj, list):
+        return [_rounded(v, digits) for v in obj]
+    return obj
+
+
+def stable_json(obj) -> str:
+    """JSON with floats to 10 significant digits: the committed demo outputs stay the same
+    whether the C kernel or the numpy path (last-bit differences) produced them."""
+    return json.dumps(_rounded(obj), indent=2, allow_nan=False)
