@@ -77,7 +77,10 @@ def drop_table(report: dict, truth: dict | None = None) -> Group:
     """One row per channel: pre and post T, zeta (with CIs), shifts, significance, reading;
     with `truth` a dim 'truth' row under each channel; channels that could not be compared
     are listed under the table with the reason."""
-    title = f"payload drop at {report['t']:.2f} s ({report['source']}: {report['detail']})"
+    title = (f"{report.get('kind', 'payload drop')} at {report['t']:.2f} s "
+             f"({report['source']}: {report['detail']})")
+    if report.get("physics"):
+        title += f"; {report['physics']}"
     body = []
     errors = []
     for c in report["channels"]:

@@ -125,7 +125,9 @@ def drop_section(report) -> Section:
     errs = "".join(f"<li>{esc(c['name'])}: not compared: {esc(c['error'])}</li>"
                    for c in d["channels"] if "error" in c)
     reads = "".join(f"<li>{esc(x)}</li>" for x in readings(d))
-    html_ = (f"<p>Drop at {d['t']:.2f} s ({esc(d['source'])}: {esc(d['detail'])}).</p>"
+    html_ = (f"<p>{esc(d.get('kind', 'payload drop')).capitalize()} at {d['t']:.2f} s "
+             f"({esc(d['source'])}: {esc(d['detail'])})"
+             + (f"; {esc(d['physics'])}" if d.get("physics") else "") + ".</p>"
              + table([h for h, _ in COLUMNS], body, classes, "drop")
              + f"<p class='caption'>{esc(CAPTION)}"
              + ("; grey rows: the simulator's truth" if truth else "") + "</p>"
@@ -138,7 +140,13 @@ def drop_section(report) -> Section:
     return Section("drop", "Payload drop", html_)
 
 
-ANALYSIS_SECTIONS: list[SectionFn] = [analysis_section, drop_section]
+def _frequency_sections() -> list[SectionFn]:
+    from mavid.frequency.html import frequency_section, retune_section
+
+    return [frequency_section, retune_section]
+
+
+ANALYSIS_SECTIONS: list[SectionFn] = [analysis_section, drop_section, *_frequency_sections()]
 
 
 def analysis_html(report) -> str:
