@@ -119,9 +119,3 @@ def retune_section(report):
     """Section 'retune' (before/after responses and advice) when the log has a drop."""
     return _section("retune", "Before/after and what to retune", retune_html(report))
 
-
-def sections_html(report) -> str:
-    """Both sections as '<h2>title</h2>body' for a page without the sectioned report."""
-    parts = [("Frequency response", frequency_html(report)),
-             ("Before/after and what to retune", retune_html(report))]
-    return "".join(f"<h2>{_esc(t)}</h2>{b}" for t, b in parts if b is not None)
