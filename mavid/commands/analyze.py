@@ -14,7 +14,7 @@ import json
 import sys
 from pathlib import Path
 
-from mavid.channels import CHANNELS, TEXT_CHANNEL
+from mavid.channels import CHANNELS, RATE_CHANNELS, TEXT_CHANNEL
 
 HELP = "identify T, zeta, k and delay of every excited channel in a flight log"
 LARGE_LOG_BYTES = 50_000_000  # a progress bar is shown on a terminal for larger logs
@@ -31,7 +31,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("log", help="flight log: .tlog, DataFlash .bin/.px4log, .ulg or a "
                                     "three-column t y u text trial (format read from content)")
     parser.add_argument("--channel", nargs="+", metavar="NAME",
-                        choices=(*CHANNELS, TEXT_CHANNEL),
+                        choices=(*CHANNELS, *RATE_CHANNELS, TEXT_CHANNEL),
                         help=f"channels to analyse (default all): {', '.join(CHANNELS)}")
     parser.add_argument("--t0", type=float, help="analyse from this time [s since log start]")
     parser.add_argument("--t1", type=float, help="analyse up to this time [s since log start]")
@@ -215,6 +215,9 @@ def render_html(report) -> str:
             body.append("<tr>" + "".join(f"<td>{c}</td>" for c in cells) + "</tr>")
     notes = "".join(f"<li>{html.escape(w)}</li>" for w in d["warnings"] + d["parse_notes"])
     title = html.escape(Path(d["file"]).name)
+    from mavid.frequency.html import sections_html  # frequency response, before/after, retune
+
+    extra = sections_html(report)
     return f"""<!DOCTYPE html>
 <html lang="en"><head><meta charset="utf-8"><title>mavid analyze: {title}</title>
 <style>
@@ -232,5 +235,6 @@ estimator {html.escape(d['method'])}; segments = agreeing/identified/found.</p>
 {''.join(body)}
 </tbody></table>
 <img alt="stick, measured and model response per channel" src="data:image/png;base64,{png}">
+{extra}
 </body></html>
 """

@@ -1,94 +1,126 @@
-"""The receive loop of a live link: keep the vehicle streaming to us (a GCS heartbeat each
-second), read messages, record them, feed the session, and tell the caller what happened.
+"""The receive loop of `mavid live`: link -> session, a GCS heartbeat, link state, output.
 
-The caller renders (mavid/commands/live.py): `on_drop(report)` when a drop is seen or detected,
-`on_refresh(status)` every `refresh` seconds. The loop ends after `duration` seconds (None: until
-Ctrl-C, which ends it quietly) and closes the link.
+    link = open_link(parse_connection(text))          # or a PollAdapter around MAVSDK
+    stats = run_loop(link, session, LoopConfig(duration=60), sink)
+
+Never blocks for more than POLL (the links are non-blocking), so the vehicle is shown "lost"
+LOST_AFTER after its last message on every link type; state changes and link notes (what
+pymavlink would have printed) are events for the sink, never prints. Anything a library prints
+while the loop runs goes to stderr (stdout carries only the sink's JSON or table).
 """
 
 from __future__ import annotations
 
 import contextlib
 import math
+import sys
 import time
-from collections.abc import Callable
 from dataclasses import dataclass
-from typing import BinaryIO
+from typing import Protocol
 
-from mavid.errors import DataError
-from mavid.live.session import LiveSession, tlog_record
+from pymavlink.dialects.v20 import ardupilotmega as mav
 
-REFRESH = 0.25  # s between status updates
-LINK_LOST = 2.0  # s without a message before the link counts as lost
-GCS_HEARTBEAT = (6, 8, 0, 0, 4)  # MAV_TYPE_GCS, MAV_AUTOPILOT_INVALID, base/custom mode, ACTIVE
+POLL = 0.05  # s per poll of the link
+REFRESH = 0.25  # s between updates
+LOST_AFTER = 1.5  # s without a message from the vehicle before it is shown lost
+HEARTBEAT_EVERY = 1.0  # s: we are a GCS; vehicles stream to those they hear
+
+
+class Sink(Protocol):
+    def event(self, ev: dict) -> None: ...
+
+    def update(self, status: dict) -> None: ...
 
 
 @dataclass
-class LinkStatus:
-    """What the loop knows at a refresh: messages so far, link state, vehicle time [s]."""
-
-    n_messages: int
-    lost: bool
-    t_vehicle: float | None  # latest vehicle time since boot [s], None before any
-    drop_t: float | None
-    drop_source: str
+class LoopConfig:
+    duration: float | None = None  # s of wall time, None = until Ctrl-C
+    lost_after: float = LOST_AFTER
+    refresh: float = REFRESH
 
 
-def connect(conn: str):
-    """A pymavlink connection (we are system 255, component 190: a GCS); DataError if the
-    connection string cannot be opened."""
-    from pymavlink import mavutil
+class PollAdapter:
+    """A link with pymavlink's recv_match (MavsdkLink) as one with poll()/send()/notes."""
 
-    try:
-        kw = {"autoreconnect": True} if conn.startswith("tcp:") else {}
-        return mavutil.mavlink_connection(conn, source_system=255, source_component=190, **kw)
-    except (OSError, ValueError) as exc:
-        raise DataError(f"cannot open MAVLink connection {conn!r}: {exc}") from None
+    def __init__(self, inner):
+        self.inner = inner
+        self.notes: list[str] = []
+        self.state = "connecting through MAVSDK"
+        self.n_bad = 0
+
+    def poll(self, timeout: float) -> list:
+        msg = self.inner.recv_match(blocking=True, timeout=timeout)
+        out = []
+        while msg is not None:
+            self.state = "MAVSDK connected"
+            out.append(msg)
+            if len(out) >= 1000:
+                break
+            msg = self.inner.recv_match(blocking=False)
+        return out
+
+    def send(self, msg) -> None:
+        return None  # MAVSDK sends its own GCS heartbeat
+
+    def close(self) -> None:
+        self.inner.close()
 
 
-def status(session: LiveSession, lost: bool) -> LinkStatus:
+def link_state(session, now: float, lost_after: float) -> str:
+    """'waiting' (no vehicle heard yet), 'ok', or 'lost' (silent for more than lost_after s)."""
+    last = session.last_vehicle_wall
+    if last is None:
+        return "waiting"
+    return "lost" if now - last > lost_after else "ok"
+
+
+def status(session, link, state: str, now: float) -> dict:
+    """What an update shows: link state, vehicle time, silence, talkers, reboots."""
+    last = session.last_vehicle_wall
     t = session.x.t_boot
-    return LinkStatus(session.n_messages, lost, t if math.isfinite(t) else None,
-                      session.drop_t, session.drop_source)
+    return {"t": t if math.isfinite(t) else None, "link": state,
+            "silent_s": None if last is None else round(now - last, 3),
+            "link_state": link.state, "bad_frames": link.n_bad,
+            "vehicle": session.vehicle(), "reboots": session.n_reboots,
+            "others": session.prov.others(), "channels": session.rows()}
 
 
-def receive(mav, session: LiveSession, *, duration: float | None = None,
-            tlog: BinaryIO | None = None, on_drop: Callable[[dict], None] | None = None,
-            on_refresh: Callable[[LinkStatus], None] | None = None,
-            refresh: float = REFRESH) -> None:
-    """Run the link until `duration` [s] has passed or Ctrl-C; the link is closed at the end."""
+def run_loop(link, session, cfg: LoopConfig, sink: Sink, tlog=None) -> None:
+    """Receive until cfg.duration (or KeyboardInterrupt), feeding session and sink."""
+    from mavid.live.session import tlog_record
+
+    hb = mav.MAVLink_heartbeat_message(mav.MAV_TYPE_GCS, mav.MAV_AUTOPILOT_INVALID, 0, 0,
+                                       mav.MAV_STATE_ACTIVE, 3)
     t_start = time.monotonic()
-    last_msg = t_start
     last_hb = -math.inf
     next_refresh = t_start
-    try:
-        while True:
-            now = time.monotonic()
-            if duration is not None and now - t_start >= duration:
-                break
-            if now - last_hb >= 1.0:  # we are a GCS: vehicles stream to those they hear
-                with contextlib.suppress(OSError):
-                    mav.mav.heartbeat_send(*GCS_HEARTBEAT)
-                last_hb = now
-            try:
-                msg = mav.recv_match(blocking=True, timeout=0.05)
-            except (OSError, ConnectionError):
-                msg = None
-                time.sleep(0.05)
-            if msg is not None and msg.get_type() != "BAD_DATA":
-                last_msg = now
-                if tlog is not None:
-                    tlog.write(tlog_record(msg))
-                if "drop" in session.handle(msg) and on_drop is not None:
-                    rep = session.report()
-                    if rep is not None:
-                        on_drop(rep)
-            if now >= next_refresh:
-                next_refresh = now + refresh
-                if on_refresh is not None:
-                    on_refresh(status(session, now - last_msg > LINK_LOST))
-    except KeyboardInterrupt:
-        pass
-    finally:
-        with contextlib.suppress(Exception):  # a TCP link the vehicle closed has no port
-            mav.close()
+    shown = "waiting"
+    with contextlib.redirect_stdout(sys.stderr):
+        try:
+            while cfg.duration is None or time.monotonic() - t_start < cfg.duration:
+                now = time.monotonic()
+                if now - last_hb >= HEARTBEAT_EVERY:
+                    link.send(hb)
+                    last_hb = now
+                msgs = link.poll(POLL)
+                now = time.monotonic()
+                for msg in msgs:
+                    if tlog is not None:
+                        tlog.write(tlog_record(msg))
+                    for ev in session.handle(msg, wall=now):
+                        sink.event(ev)
+                for note in link.notes:
+                    sink.event({"event": "link", "note": note})
+                link.notes.clear()
+                state = link_state(session, now, cfg.lost_after)
+                if state != shown:
+                    ev = {"event": "link", "state": state}
+                    if state == "lost":
+                        ev["silent_s"] = round(now - session.last_vehicle_wall, 3)
+                    sink.event(ev)
+                    shown = state
+                if now >= next_refresh:
+                    next_refresh = now + cfg.refresh
+                    sink.update(status(session, link, state, now))
+        except KeyboardInterrupt:
+            pass
