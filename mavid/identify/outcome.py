@@ -49,7 +49,7 @@ def quality_warnings(res: Identification) -> None:
     dt = float(res.t[1] - res.t[0]) if res.t is not None and res.t.size > 1 else math.nan
     for message, untrustworthy in parameter_warnings(
             res.T, res.zeta, res.k, res.T_ci, res.zeta_ci, res.k_ci, dt, res.delay,
-            exact=res.fit_percent >= 99.9):
+            exact=res.fit_percent >= 99.9, fixed=res.fixed):
         res.warn(message, untrustworthy)
     if not math.isfinite(res.fit_percent):
         res.warn("fit % undefined: the response is constant")
@@ -60,9 +60,12 @@ def quality_warnings(res: Identification) -> None:
 
 def parameter_warnings(T: float, zeta: float, k: float, T_ci: tuple[float, float],
                        zeta_ci: tuple[float, float], k_ci: tuple[float, float], dt: float,
-                       delay: float = 0.0, exact: bool = False) -> list[tuple[str, bool]]:
+                       delay: float = 0.0, exact: bool = False,
+                       fixed: tuple[str, ...] = ()) -> list[tuple[str, bool]]:
     """(message, untrustworthy) for parameters T [s], zeta, k with 95 % intervals, sampled
-    every dt [s]: the checks on the numbers alone (shared by the batch fits and `mavid live`)."""
+    every dt [s]: the checks on the numbers alone (shared by the batch fits and `mavid live`).
+    Parameters in `fixed` are held by the method (paper: k = 1): their intervals are not
+    judged."""
     out: list[tuple[str, bool]] = []
     if zeta < 0:
         out.append((f"negative damping ratio zeta={zeta:.3g}: the identified model is unstable",
@@ -74,6 +77,8 @@ def parameter_warnings(T: float, zeta: float, k: float, T_ci: tuple[float, float
         out.append((f"delay {delay:.3g} s is negative: the logged stick lags the response "
                     "(timestamps skewed, or the input is sampled after the step)", False))
     for name, val, ci in (("T", T, T_ci), ("zeta", zeta, zeta_ci), ("k", k, k_ci)):
+        if name in fixed:
+            continue
         if ci is NAN_CI or not all(math.isfinite(c) for c in ci):
             out.append((f"{name}: confidence interval could not be computed (ill-conditioned)",
                         True))
