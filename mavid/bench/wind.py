@@ -112,8 +112,12 @@ def fly(plan: dict, directory: str) -> dict:
     path = Path(directory) / f"{plan['level']}-{plan['index']:03d}.tlog"
     truth = sitl.record(scenario_for(plan), seed=plan["seed"], path=path)
     t_sim = time.perf_counter() - tic
-    # Without a drop the channel results do not depend on the drop report: skip its search.
-    report = analyze_log(path, drop=truth["drop"]["time"] is not None).to_dict()
+    try:
+        # Without a drop the channel results do not depend on the drop report: skip its search.
+        report = analyze_log(path, drop=truth["drop"]["time"] is not None).to_dict()
+    except Exception as exc:  # noqa: BLE001 - a crash is a finding: counted, the run goes on
+        return {"plan": plan, "rows": [], "seconds": time.perf_counter() - tic,
+                "sim_seconds": t_sim, "error": f"{type(exc).__name__}: {exc}"}
     rows = score(report, truth, plan)
     if not plan.get("keep"):
         path.unlink(missing_ok=True)
@@ -211,7 +215,9 @@ def run_flights(plans: list[dict], jobs: int, directory: str) -> list[dict]:
     if jobs <= 1:
         for i, plan in enumerate(plans, 1):
             results.append(fly(plan, directory))
-            err.print(f"[{i}/{n}] {plan['level']} flight {plan['index']}", highlight=False)
+            what = results[-1].get("error", f"{len(results[-1]['rows'])} fits")
+            err.print(f"[{i}/{n}] {plan['level']} flight {plan['index']}: {what}",
+                      highlight=False)
         return results
     with ProcessPoolExecutor(max_workers=jobs) as pool:
         futs = {pool.submit(fly, plan, directory): plan for plan in plans}
@@ -219,8 +225,10 @@ def run_flights(plans: list[dict], jobs: int, directory: str) -> list[dict]:
             plan = futs[fut]
             res = fut.result()
             results.append(res)
-            err.print(f"[{i}/{n}] {plan['level']} flight {plan['index']}: "
-                      f"{len(res['rows'])} fits, {res['seconds']:.1f} s", highlight=False)
+            what = (f"ANALYSIS FAILED ({res['error']})" if "error" in res
+                    else f"{len(res['rows'])} fits")
+            err.print(f"[{i}/{n}] {plan['level']} flight {plan['index']}: {what}, "
+                      f"{res['seconds']:.1f} s", highlight=False)
     results.sort(key=lambda r: (LEVELS.index(r["plan"]["level"]), r["plan"]["index"]))
     return results
 
@@ -256,6 +264,8 @@ def print_tables(summ: dict, n: int, wall: float) -> None:
     out.print(c)
     for level, s in summ.items():
         miss = meets(level, s)
+        if s.get("failed_flights"):
+            miss.append(f"analysis raised on flight(s) {s['failed_flights']}")
         out.print(f"{level}: " + ("meets the issue's targets" if not miss
                                   else "misses " + "; ".join(miss)), highlight=False,
                   width=80)
@@ -290,12 +300,16 @@ def run(args: argparse.Namespace) -> int:
         res = [r for r in results if r["plan"]["level"] == level]
         summ[level] = summarise([row for r in res for row in r["rows"]],
                                 [r["seconds"] for r in res])
+        summ[level]["failed_flights"] = [r["plan"]["index"] for r in res if "error" in r]
     if args.json:
         json.dump(json_safe({"flights_per_level": args.flights, "seed": args.seed,
                              "duration": args.duration, "wall_seconds": wall, "levels": summ,
                              "targets": {"median_max_pct": TARGETS, "coverage_pct": COVERAGE,
                                          "bad_relative": BAD},
-                             "fits": [row for r in results for row in r["rows"]]}),
+                             "fits": [row for r in results for row in r["rows"]],
+                             "failures": [{"level": r["plan"]["level"],
+                                           "flight": r["plan"]["index"], "error": r["error"]}
+                                          for r in results if "error" in r]}),
                   sys.stdout, indent=1)
         print()
     else:
