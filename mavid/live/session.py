@@ -1,22 +1,29 @@
 """Live session: MAVLink messages -> per-channel (t, u, y) samples -> streaming estimators and
 drop detection -> the drop report.
 
-    session = LiveSession()
+    session = LiveSession()          # or LiveSession(sysid=N)
     for msg in messages:             # pymavlink messages, any order, losses allowed
-        for note in session.handle(msg):
-            ...                      # "drop", "reboot" notices
+        for ev in session.handle(msg, wall=time.monotonic()):
+            ...                      # {"event": "drop" | "reboot", ...}
     session.rows(); session.final_report()
 
 Channels follow mavid.channels (names, units, stick normalisation with RCn_MIN/TRIM/MAX and
 RCMAP_* from PARAM_VALUE when they arrived, else 1000/1500/2000 µs): roll/pitch [deg] and
 yaw_rate [deg/s] from ATTITUDE, altitude [m] and climb_rate [m/s] from GLOBAL_POSITION_INT
 (else LOCAL_POSITION_NED, else VFR_HUD), vx/vy [m/s] heading frame from LOCAL_POSITION_NED (else
-GLOBAL_POSITION_INT) and ATTITUDE.yaw. Time is the vehicle's time_boot_ms [s]; messages without
-it (VFR_HUD, MANUAL_CONTROL) take the latest vehicle time. The boot clock going back more than
-1 s is a reboot: estimators and buffers restart (a drop report already made is kept).
+GLOBAL_POSITION_INT) and ATTITUDE.yaw; sticks from RC_CHANNELS or a GCS joystick
+(MANUAL_CONTROL, RC_CHANNELS_OVERRIDE aimed at the vehicle), see mavid.live.extract. Time is the
+vehicle's time_boot_ms [s]; messages without it (VFR_HUD, MANUAL_CONTROL) take the latest
+vehicle time.
 
-Drop: a COMMAND_LONG/COMMAND_INT or accepted COMMAND_ACK of MAV_CMD_DO_GRIPPER (release) or a
-release STATUSTEXT on the link gives the time; otherwise an online alarm
+Whose message counts is mavid.live.provenance's rule (the chosen vehicle's autopilot component,
+commands aimed at it); reboots are mavid.live.reboot's per-component decision (the clock back
+and staying back, or a boot announced; a stale frame is skipped): estimators and buffers
+restart, a drop report already made is kept. Rows carry analyze's trust rules
+(mavid.identify.outcome.parameter_warnings) and, when not identifiable, a precise reason.
+
+Drop: a release the vehicle confirms (an accepted COMMAND_ACK of a release command aimed at it,
+dated by the command, or a release STATUSTEXT from it) gives the time; otherwise an online alarm
 (mavid.detect.OnlineChangeDetector) triggers the offline search over the buffered samples
 (mavid.drop.detect_drop), which confirms it and places it.
 """
@@ -28,14 +35,18 @@ import time
 from collections import deque
 from dataclasses import dataclass
 
+import numpy as np
+
 from mavid.channels import CHANNELS
+from mavid.channels.spec import SPEC
 from mavid.detect import DetectorConfig, OnlineChangeDetector
-from mavid.drop import analyse_drop, detect_drop, is_release, payload_servos
+from mavid.drop import analyse_drop, detect_drop, payload_servos
 from mavid.errors import ChannelError
-from mavid.live.extract import LiveExtractor
-from mavid.logs.events import mav_cmd_names, text_of
-from mavid.logs.flightlog import LogEvent
-from mavid.online import OnlineConfig, OnlineEstimator
+from mavid.identify.outcome import parameter_warnings
+from mavid.live.extract import STICK_MESSAGES, LiveExtractor
+from mavid.live.provenance import FOR_VEHICLE, IGNORED, VEHICLE, Provenance, ReleaseRule
+from mavid.live.reboot import REBOOT, STALE, RebootDetector
+from mavid.online import NOT_IDENTIFIABLE, OnlineConfig, OnlineEstimator
 
 #: SVF bandwidth [rad/s] per channel (near 1/T of a small multicopter).
 BANDWIDTH = {"roll": 4.0, "pitch": 4.0, "yaw_rate": 6.0, "altitude": 1.2, "climb_rate": 1.5,
@@ -43,22 +54,6 @@ BANDWIDTH = {"roll": 4.0, "pitch": 4.0, "yaw_rate": 6.0, "altitude": 1.2, "climb
 CONFIRM_EVERY = 5.0  # s between offline confirmations of online alarms
 MIN_SAMPLES = 20  # samples of a channel before it goes into a drop report
 PRELOCK = 5000  # messages kept from before the vehicle's first HEARTBEAT
-
-
-def message_event(msg) -> LogEvent | None:
-    """A release-relevant message as the LogEvent a tlog gives (mavid.logs.telemetry), so one
-    rule (mavid.drop.is_release) reads both; t is left NaN."""
-    typ = msg.get_type()
-    kind = {"COMMAND_LONG": "command", "COMMAND_INT": "command", "COMMAND_ACK": "command_ack",
-            "STATUSTEXT": "statustext"}.get(typ)
-    if kind is None:
-        return None
-    if kind == "statustext":
-        return LogEvent(math.nan, kind, text_of(msg.text), {"severity": int(msg.severity)})
-    data = {k: v for k, v in msg.to_dict().items() if isinstance(v, int | float)}
-    data["srcsys"] = msg.get_srcSystem()
-    return LogEvent(math.nan, kind, mav_cmd_names().get(int(msg.command), str(msg.command)),
-                    data)
 
 
 @dataclass
@@ -69,21 +64,29 @@ class ChannelState:
     est: OnlineEstimator
     det: OnlineChangeDetector
     n: int = 0
+    n_excited: int = 0  # samples the estimator took (stick moving, past its warm-up)
+    t_last: list[float] | None = None  # the last sample times [s] (the sample step)
 
 
 class LiveSession:
     """Everything a live connection keeps (see module docstring)."""
 
     def __init__(self, forgetting_time: float = 20.0, detect: bool = True,
-                 threshold: float | None = None, extractor: LiveExtractor | None = None):
+                 threshold: float | None = None, extractor: LiveExtractor | None = None,
+                 sysid: int | None = None):
         self.forgetting_time = forgetting_time
         self.detect = detect
         self.threshold = threshold
         self.x = extractor if extractor is not None else LiveExtractor()
+        self.prov = Provenance(sysid)
+        self.clocks = RebootDetector()
+        self.release = ReleaseRule()
         self.reports: list[dict] = []
-        self.notices: list[str] = []
+        self.reboot_events: list[dict] = []
         self.n_messages = 0
         self.n_reboots = 0
+        self.n_stale = 0  # vehicle frames from before its current time line (skipped)
+        self.last_vehicle_wall: float | None = None  # wall time [s] of its last message
         self._prelock: deque = deque(maxlen=PRELOCK)
         self._new_boot()
 
@@ -106,60 +109,99 @@ class LiveSession:
             st = self.channels[name] = ChannelState(name, est, det)
         return st
 
+    def vehicle(self) -> dict | None:
+        """The chosen vehicle {sysid, compid, type} or None before its first heartbeat."""
+        if not self.prov.chosen:
+            return None
+        return {"sysid": self.prov.sysid, "compid": self.prov.compid,
+                "type": self.x.vehicle_type}
+
     # -- messages ---------------------------------------------------------------------------
-    def handle(self, msg) -> list[str]:
-        """Process one pymavlink message; returns notices ('drop', 'reboot')."""
+    def handle(self, msg, wall: float | None = None) -> list[dict]:
+        """Process one pymavlink message received at wall [s; default: now, monotonic];
+        returns events ({"event": "drop", ...}, {"event": "reboot", ...})."""
         if msg is None or msg.get_type() == "BAD_DATA":
             return []
+        wall = time.monotonic() if wall is None else wall
         self.n_messages += 1
-        notes: list[str] = []
-        if self.x.sysid is None:
+        events: list[dict] = []
+        verdict = self.prov.classify(msg)
+        if not self.prov.chosen:
             # before the vehicle's first HEARTBEAT nobody is known to be the vehicle: keep the
-            # messages, and take the vehicle's own once its sysid is locked (a tlog starts with
-            # its parameters and the first samples before a heartbeat)
-            if not self.x.vehicle(msg):
-                self._prelock.append(msg)
-                return notes
+            # messages, and take the vehicle's own once it is chosen (a tlog starts with its
+            # parameters and the first samples before a heartbeat)
+            self._prelock.append((msg, wall))
+            return events
+        if self._prelock:
             early, self._prelock = self._prelock, deque(maxlen=PRELOCK)
-            for m in early:
-                self._process(m, notes)
-        self._process(msg, notes)
-        return notes
+            for m, w in early:
+                self.prov.talker(m).seen -= 1  # counted again by classify
+                self._process(m, self.prov.classify(m), w, events)
+        self._process(msg, verdict, wall, events)
+        return events
 
-    def _process(self, msg, notes: list[str]) -> None:
-        ev = self._release_event(msg)
-        if not self.x.vehicle(msg):
-            if ev and self.drop_t is None and math.isfinite(self.x.t_boot):
-                self._set_drop(self.x.t_boot, "event", ev, notes)
+    def _process(self, msg, verdict: str, wall: float, events: list[dict]) -> None:
+        key = (msg.get_srcSystem(), msg.get_srcComponent())
+        typ = msg.get_type()
+        if typ == "HEARTBEAT":
+            self.clocks.heartbeat(key, msg.system_status)
+            if verdict == VEHICLE:
+                self.x.sysid, self.x.vehicle_type = self.prov.sysid, int(msg.type)
+        tb = getattr(msg, "time_boot_ms", None)
+        clock = self.clocks.feed(key, tb * 1e-3, wall) if tb is not None else None
+        if clock == REBOOT and verdict != VEHICLE:
+            self.prov.talker(msg).reboots += 1  # another component's own clock: listed only
+        if verdict == IGNORED:
             return
-        if not self.x.clock(msg):
-            self.n_reboots += 1
-            if self.drop_t is not None:
-                self.reports.append(self.report(final=True) or {})
-            self._new_boot()
-            self.x.clock(msg)
-            notes.append("reboot")
-        if ev and self.drop_t is None and math.isfinite(self.x.t_boot):
-            self._set_drop(self.x.t_boot, "event", ev, notes)
+        if verdict == VEHICLE:
+            self.last_vehicle_wall = wall
+            if clock == STALE:
+                self.n_stale += 1
+                return
+            if clock == REBOOT:
+                events.append(self._reboot(tb * 1e-3))
+            if tb is not None and not tb * 1e-3 <= self.x.t_boot:
+                self.x.t_boot = tb * 1e-3
+        if typ == "PARAM_VALUE" and verdict == VEHICLE:
+            self.x.feed(msg)
+            self.release.servos = payload_servos(self.x.params)
+            return
+        rel = self.release.feed(verdict, msg, self.x.t_boot)
+        if rel is not None and self.drop_t is None:
+            self._set_drop(rel.t, "event", rel.detail, events)
+        if verdict == FOR_VEHICLE and typ not in STICK_MESSAGES:
+            return
         for name, t, u, y in self.x.feed(msg):
             st = self._state(name)
             st.est.update(t, u, y)
             st.n += 1
+            st.n_excited += not st.est.gated
+            st.t_last = (st.t_last or [])[-49:] + [t]
             if self.detect and self.drop_t is None and st.det.update(t, u, y) is not None:
                 self._pending_alarm = True
         if self._pending_alarm and self.drop_t is None and \
                 self.x.t_boot - self._last_confirm >= CONFIRM_EVERY:
-            self._confirm(notes)
+            self._confirm(events)
 
-    def _release_event(self, msg) -> str | None:
-        ev = message_event(msg)
-        return None if ev is None else is_release(ev, payload_servos(self.x.params))
+    def _reboot(self, t_new: float) -> dict:
+        """The vehicle rebooted: keep its drop report, restart estimators and buffers."""
+        self.n_reboots += 1
+        t_old = self.x.t_boot
+        if self.drop_t is not None:
+            self.reports.append(self.report(final=True) or {})
+        self._new_boot()
+        ev = {"event": "reboot", "n": self.n_reboots, "sysid": self.prov.sysid,
+              "compid": self.prov.compid, "t_before": t_old if math.isfinite(t_old) else None,
+              "t_after": t_new}
+        self.reboot_events.append(ev)
+        return ev
 
-    def _set_drop(self, t: float, source: str, detail: str, notes: list[str]) -> None:
+    def _set_drop(self, t: float, source: str, detail: str, events: list[dict]) -> None:
         self.drop_t, self.drop_source, self.drop_detail = t, source, detail
-        notes.append("drop")
+        events.append({"event": "drop", "t": t, "source": source, "detail": detail,
+                       "drop": self.report()})
 
-    def _confirm(self, notes: list[str]) -> None:
+    def _confirm(self, events: list[dict]) -> None:
         """An online alarm: search the buffers offline and accept a confirmed change."""
         self._last_confirm = self.x.t_boot
         self._pending_alarm = False
@@ -168,7 +210,7 @@ class LiveSession:
         det = detect_drop(chans, **kw)
         if det.detected:
             self._set_drop(det.t, "detected", f"change of dynamics detected (joint likelihood "
-                           f"ratio {det.stat:.0f} > {det.threshold:.0f})", notes)
+                           f"ratio {det.stat:.0f} > {det.threshold:.0f})", events)
 
     # -- read-outs --------------------------------------------------------------------------
     def channel_data(self) -> dict[str, object]:
@@ -188,16 +230,34 @@ class LiveSession:
         return out
 
     def rows(self) -> list[dict]:
-        """Current estimate of every channel (OnlineEstimate.to_dict() plus name, samples)."""
+        """Current estimate of every channel (OnlineEstimate.to_dict() plus name, samples, stick
+        source, and analyze's trust verdict: trustworthy, warnings)."""
         out = []
         for name in CHANNELS:
             st = self.channels.get(name)
             if st is None:
                 continue
-            d = st.est.estimate().to_dict()
-            d.update(name=name, samples=st.n)
-            out.append(d)
+            out.append(self._row(name, st))
         return out
+
+    def _row(self, name: str, st: ChannelState) -> dict:
+        e = st.est.estimate()
+        d = e.to_dict()
+        d.update(name=name, samples=st.n, stick=self.x.stick_source(SPEC[name][0]))
+        dt = float(np.median(np.diff(st.t_last))) if st.t_last and len(st.t_last) > 1 \
+            else math.nan
+        d["warnings"] = warns = [] if e.state == NOT_IDENTIFIABLE else [
+            w for w, bad in parameter_warnings(e.T, e.zeta, e.k, e.T_ci, e.zeta_ci, e.k_ci, dt)
+            if bad]
+        d["trustworthy"] = e.state != NOT_IDENTIFIABLE and not warns
+        if warns:
+            d["reason"] = "untrustworthy: " + "; ".join(warns)
+        elif e.state == NOT_IDENTIFIABLE:
+            d["reason"] = f"{d['stick'] or 'no stick'}: {d['reason']}"
+            if e.n_eff < st.est.cfg.min_info:
+                d["reason"] += (f" ({st.n_excited} of {st.n} samples excited, {e.n_eff:.0f} in "
+                                f"memory, {st.est.cfg.min_info:.0f} needed)")
+        return d
 
     def report(self, final: bool = False) -> dict | None:
         """The drop report now (None before any drop); post values use what has arrived."""
@@ -220,7 +280,9 @@ class LiveSession:
         last = self.report(final=True)
         if last:
             reports.append(last)
-        return {"messages": self.n_messages, "reboots": self.n_reboots,
+        return {"messages": self.n_messages, "vehicle": self.vehicle(),
+                "reboots": self.n_reboots, "reboot_events": self.reboot_events,
+                "stale_frames": self.n_stale, "others": self.prov.others(),
                 "channels": self.rows(), "drop": reports[-1] if reports else None,
                 "drops": reports}
 
