@@ -108,7 +108,7 @@ class TableSink:
     def __init__(self, con, conn: str) -> None:
         from rich.live import Live
 
-        from mavid.drop_render import drop_table, readings
+        from mavid.drop.render import drop_table, readings
 
         self.con, self.conn = con, conn
         self._drop_table, self._readings = drop_table, readings
