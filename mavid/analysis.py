@@ -2,11 +2,14 @@
 estimator -> one report.
 
 Per channel, the estimator runs on each excitation segment (the MAX_SEGMENTS most excited ones,
-ranked by the stick's standard deviation). The reported result is the best segment's: the
-highest fit among trustworthy results, else the highest fit of any. `n_agree` counts the
-identified segments whose T is within AGREE_T_REL of the best T and whose zeta is within
-AGREE_ZETA_ABS of the best zeta (the best one included), a quick consistency check across
-manoeuvres. `t0`/`t1` replace the segments by one window.
+ranked by the stick's standard deviation). With the default method the reported result is
+the joint fit of all identified segments (mavid.identify.segmented: common T, zeta, k,
+delay, each segment its own trim and initial state, leave-one-segment-out validation,
+intervals never narrower than the segments' scatter); `n_agree` counts the segments that
+agree with the others. Other methods (and a joint fit that fails) report the best segment:
+the highest fit among trustworthy results, else the highest fit of any, `n_agree` then
+counting the segments whose T is within AGREE_T_REL and zeta within AGREE_ZETA_ABS of it.
+`t0`/`t1` replace the segments by one window.
 
 The report's dictionary has a `drop` entry (None here) that a payload-drop analysis can fill in
 later: `add_section(report, "drop", value)`.
@@ -24,6 +27,7 @@ import numpy as np
 from mavid.channels import Channel, available_channels, extract_channels, log_span
 from mavid.errors import ChannelError, MavidError
 from mavid.identify import Identification, identify
+from mavid.identify.segmented import identify_segments
 from mavid.logs import FlightLog, load
 from mavid.segments import (
     DEFAULT_MIN_LENGTH,
@@ -199,8 +203,10 @@ def identify_channel(name: str, ch: Channel | ChannelError, *, t0: float | None 
     ranked = sorted(segs, key=lambda s: -excitation(ch.t, ch.u, s))[:MAX_SEGMENTS]
     if len(segs) > MAX_SEGMENTS:
         out.warnings.append(f"identified the {MAX_SEGMENTS} most excited of {len(segs)} segments")
+    wins = []
     for seg in sorted(ranked):
         t, u, y = ch.window(*seg)
+        wins.append((t, u, y))
         try:
             with np.errstate(all="ignore"):
                 res = identify(t, u, y, method=method)
@@ -220,11 +226,31 @@ def identify_channel(name: str, ch: Channel | ChannelError, *, t0: float | None 
         out.error = (f"not identifiable: the estimator failed on "
                      f"{'the only segment' if n == 1 else f'all {n} segments'} ({why})")
         return out
+    if method == "default":
+        _joint(out, wins, ok)
+        if out.result is not None:
+            return out
     trusted = [r for r in ok if r.trustworthy]
     best = max(trusted or ok, key=lambda r: r.fit_percent)
     out.result = best
     out.n_agree = sum(1 for r in ok if _agrees(r, best))
     return out
+
+
+def _joint(out: ChannelResult, wins: list, ok: list[Identification]) -> None:
+    """The channel's model from all its identified segments at once (common T, zeta, k,
+    delay; each segment its own trim and initial state), with leave-one-segment-out
+    validation and the segments' agreement (mavid.identify.segmented)."""
+    own = [r if isinstance(r, Identification) else None for _, r in out.segment_results]
+    try:
+        with np.errstate(all="ignore"):
+            res, ev = identify_segments(wins, name=out.name, own=own)
+    except (MavidError, ValueError, ArithmeticError, np.linalg.LinAlgError):
+        return
+    if res is None:
+        return
+    out.result = res
+    out.n_agree = sum(1 for e in ev if e.used and e.agrees)
 
 
 def _agrees(r: Identification, best: Identification) -> bool:

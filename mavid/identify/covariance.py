@@ -37,6 +37,15 @@ def correlation_inflation(r: np.ndarray, max_lag: int = 200) -> float:
     return max(1.0, 1.0 + 2.0 * total)
 
 
+def tz_variances(p1: float, p2: float, v11: float, v12: float,
+                 v22: float) -> tuple[float, float]:
+    """Variances of T = sqrt(p1) and zeta = p2 / (2 sqrt(p1)) by the delta method from the
+    (co)variances of p1 = T^2 [s^2] and p2 = 2 T zeta [s]."""
+    T = math.sqrt(p1)
+    gT, gz1, gz2 = 1 / (2 * T), -p2 / (4 * p1**1.5), 1 / (2 * T)
+    return gT * gT * v11, gz1 * gz1 * v11 + 2 * gz1 * gz2 * v12 + gz2 * gz2 * v22
+
+
 def covariance(J: np.ndarray, residual: np.ndarray, inflate: bool = True) -> np.ndarray:
     """sigma^2 (J^T J)^-1 with sigma^2 from the residuals (NaN where not determined)."""
     n, p = J.shape

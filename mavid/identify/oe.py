@@ -14,7 +14,7 @@ from mavid.errors import IdentificationError
 from mavid.identify.covariance import covariance
 from mavid.identify.outcome import build, oe_output
 from mavid.identify.result import Identification
-from mavid.identify.srivc import Problem
+from mavid.identify.srivc import Problem, default_max_delay
 
 
 def _grid_start(prob: Problem) -> np.ndarray:
@@ -41,7 +41,7 @@ def _grid_start(prob: Problem) -> np.ndarray:
 def fit(prob: Problem, t: np.ndarray, name: str, delay: float | None = None,
         max_delay: float | None = None) -> Identification:
     x0 = _grid_start(prob)
-    dmax = max_delay if max_delay is not None else min(0.5, 0.2 * prob.n * prob.dt)
+    dmax = default_max_delay(prob, max_delay)
     free_delay = delay is None
     x0[4] = 0.0 if free_delay else float(delay)
     lo = np.array([prob.dt / 4, 0.0, -np.inf, -np.inf, -prob.dt, -np.inf, -np.inf])

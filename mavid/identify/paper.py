@@ -14,7 +14,7 @@ import numpy as np
 from scipy.ndimage import uniform_filter1d
 
 from mavid.errors import IdentificationError
-from mavid.identify.covariance import interval
+from mavid.identify.covariance import interval, tz_variances
 from mavid.identify.linsolve import cramer2
 from mavid.identify.outcome import quality_warnings
 from mavid.identify.result import Identification, nrmse_fit
@@ -84,10 +84,7 @@ def fit(t: np.ndarray, u: np.ndarray, y: np.ndarray, dt: float, sl: slice | None
     rss = S["Szz"] - p1 * S["Saz"] - p2 * S["Sbz"]
     s2 = max(rss, 0.0) / max(S["M"] - 2, 1)
     v11, v22, v12 = s2 * S["Sbb"] / det, s2 * S["Saa"] / det, -s2 * S["Sab"] / det
-    gT = 1 / (2 * T)
-    gz1, gz2 = -p2 / (4 * p1**1.5), 1 / (2 * T)
-    varT = gT**2 * v11
-    varz = gz1**2 * v11 + 2 * gz1 * gz2 * v12 + gz2**2 * v22
+    varT, varz = tz_variances(p1, p2, v11, v12, v22)
     seg = slice(i0, i1 + 1)
     x0 = (ys[i0], (ys[i0 + 1] - ys[i0 - 1]) / (2 * dt))
     yhat = response(T, zeta, 1.0, 0.0, 0.0, u[seg], dt, x0)

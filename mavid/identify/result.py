@@ -45,6 +45,14 @@ class Identification:
     # "rest": the window starts in equilibrium (selected by a score test, two fewer
     # parameters); "estimated": the initial state was fitted; "none": not modelled (paper)
     initial_state: str = "estimated"
+    # "white", or "AR(p)": the residual was coloured and RIVC prefiltered by its AR model
+    noise_model: str = "white"
+    # Multi-segment fits: the leave-one-segment-out prediction NRMSE fit (%, nan with one
+    # segment) and each segment's own fit and evidence (mavid.identify.segmented)
+    validation_fit_percent: float = math.nan
+    segments: list[dict] | None = None
+    # How the intervals were made (model and jackknife half-widths), for benchmarks
+    interval_parts: dict | None = field(default=None, repr=False)
     # Not serialised: the model response over the interval, for plots.
     t: np.ndarray | None = field(default=None, repr=False)
     y: np.ndarray | None = field(default=None, repr=False)
@@ -86,8 +94,14 @@ class Identification:
             "t_start": f(self.t_start),
             "t_end": f(self.t_end),
             "initial_state": self.initial_state,
+            "noise_model": self.noise_model,
+            "validation_fit_percent": f(self.validation_fit_percent),
             "trustworthy": bool(self.trustworthy),
             "warnings": list(self.warnings),
+            **({"segment_fits": [{k: ci(v) if k.endswith("_ci") else
+                                  (f(v) if isinstance(v, float) else v)
+                                  for k, v in s.items()} for s in self.segments]}
+               if self.segments is not None else {}),
         }
 
 

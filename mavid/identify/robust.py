@@ -15,12 +15,14 @@ import math
 import numpy as np
 
 from mavid.errors import IdentificationError
-from mavid.identify.covariance import Z95
+from mavid.identify import joint, noise
+from mavid.identify.covariance import Z95, tz_variances
 from mavid.identify.outcome import build
 from mavid.identify.result import Identification
 from mavid.identify.srivc import (
     Fit,
     Problem,
+    default_max_delay,
     delay_start,
     initial_fit,
     oe_params,
@@ -30,75 +32,106 @@ from mavid.identify.srivc import (
 )
 
 
-def default_max_delay(prob: Problem, max_delay: float | None) -> float:
-    """Delay search limit [s]: min(0.5 s, 20 % of the interval) unless given."""
-    return max_delay if max_delay is not None else min(0.5, 0.2 * prob.n * prob.dt)
-
-
 def _variances(f: Fit) -> dict[str, float]:
     """Variances of T, zeta, k, delay by the delta method on the SRIVC covariance."""
     c = f.covariance()
     p1, p2 = f.theta[0], f.theta[1]
     if c is None or not p1 > 0:
         return {"T": math.nan, "zeta": math.nan, "k": math.nan, "delay": math.nan}
-    T = math.sqrt(p1)
-    gz = np.array([-p2 / (4 * p1**1.5), 1 / (2 * T)])
-    return {"T": c[0, 0] / (4 * p1), "zeta": float(gz @ c[:2, :2] @ gz), "k": c[2, 2],
-            "delay": c[6, 6]}
+    vT, vz = tz_variances(p1, p2, c[0, 0], c[0, 1], c[1, 1])
+    return {"T": vT, "zeta": vz, "k": c[2, 2], "delay": c[6, 6]}
 
 
 def fit(prob: Problem, t: np.ndarray, name: str, delay: float | None = None,
         max_delay: float | None = None) -> Identification:
-    """Identify T, zeta, k, bias and (unless `delay` is given) the delay on one interval."""
+    """Identify T, zeta, k, bias and (unless `delay` is given) the delay on one interval.
+
+    Stages: stage 1 (SVF least squares), the no-delay models (at rest, then the free initial
+    state), the delay (scan and joint iterations, dropped again when insignificant), the
+    at-rest preference, and the noise model (RIVC when the residual is coloured)."""
     free = delay is None
     dmax = default_max_delay(prob, max_delay)
     f = initial_fit(prob, dmax, False, 0.0 if free else float(delay))
     if f is None:
         raise IdentificationError(f"{name}: the filtered sums are singular for every filter "
                                   "bandwidth (input and output carry no usable information)")
-    warnings: list[str] = []
     # BIC-like threshold (sqrt(ln N) sigma, at least 1.96): a spurious delay costs accuracy
     # in T and zeta, a real one of a few samples still passes.
     z_keep = max(Z95, math.sqrt(math.log(prob.n)))
     if free:
-        # Forward selection from the smallest model: at rest, no delay. One SRIVC step with
-        # the initial state and the delay column free tests both (first order in the delay)
-        # before any larger model's iterations are paid for.
-        g = srivc(prob, Fit(f.theta.copy(), f.rss, 0.0), False, dmax, 0.0, rest=True)
-        sc = score_tests(g) if g.converged and g.theta[0] > 0 else None
-        # No usable at-rest fit: try the free initial state next, still without a delay.
-        at_rest, no_delay, dvar = (sc[0] <= 2 * math.log(prob.n), sc[1] <= z_keep**2,
-                                   sc[2]) if sc is not None else (False, True, math.nan)
-        free_fit = None
-        if at_rest and no_delay and not _good_fit(prob, g):
-            free_fit = srivc(prob, Fit(f.theta.copy(), f.rss, 0.0), False, dmax, 0.0)
-            at_rest = _bic_keeps_rest(prob, g, free_fit)
-        if at_rest and no_delay:
-            return _result(prob, t, name, g, {**_variances(g), "delay": dvar}, True, dmax,
-                           warnings)
-        if no_delay:
-            # Not at rest: the free initial state, no delay, from stage 1 (not from the
-            # at-rest fit: that one answered another question).
-            g = free_fit or srivc(prob, Fit(f.theta.copy(), f.rss, 0.0), False, dmax, 0.0)
-            probe = _probe(prob, g, dmax, z_keep)
-            if probe is not None and probe[1]:
-                return _result(prob, t, name, g, {**_variances(g), "delay": probe[0]}, True,
-                               dmax, warnings)
+        chosen = _no_delay_stage(prob, f, dmax, z_keep)
+        if chosen is not None:
+            return _result(prob, t, name, *chosen, free, dmax)
         f = delay_start(prob, f, dmax)
-    f = srivc(prob, f, free, dmax, max_step=2 * prob.dt)
-    var = _variances(f)
-    delay_ci_var = var["delay"]
-    if free and math.isfinite(var["delay"]) and abs(f.delay) <= z_keep * math.sqrt(var["delay"]):
-        # The delay is not distinguishable from zero: fix it there.
-        # Starting from the free fit, a few steps settle the small change (cheap).
-        g = srivc(prob, Fit(f.theta.copy(), f.rss, 0.0), False, dmax, 0.0, max_iter=6)
-        if g.converged and g.theta[0] > 0:
-            f, var = g, _variances(g)
-            var["delay"] = delay_ci_var
+    f, var = _delay_stage(prob, f, free, dmax, z_keep)
     f, rest = _prefer_rest(prob, f, dmax)
     if rest:
         var = {**_variances(f), "delay": var["delay"]}
-    return _result(prob, t, name, f, var, free, dmax, warnings)
+    return _result(prob, t, name, f, var, free, dmax)
+
+
+def _restart(f: Fit, delay: float) -> Fit:
+    """A fresh iterate with f's parameters at `delay`."""
+    return Fit(f.theta.copy(), f.rss, delay)
+
+
+def _no_delay_stage(prob: Problem, f: Fit, dmax: float,
+                    z_keep: float) -> tuple[Fit, dict[str, float]] | None:
+    """Forward selection from the smallest model: at rest, no delay. One SRIVC step with the
+    initial state and the delay column free tests both (first order in the delay) before any
+    larger model's iterations are paid for. The chosen no-delay fit and its variances, or
+    None when the data ask for a delay."""
+    g = srivc(prob, _restart(f, 0.0), dmax=dmax, rest=True)
+    sc = score_tests(g) if g.converged and g.theta[0] > 0 else None
+    # No usable at-rest fit: try the free initial state next, still without a delay.
+    at_rest, no_delay, dvar = (sc[0] <= 2 * math.log(prob.n), sc[1] <= z_keep**2,
+                               sc[2]) if sc is not None else (False, True, math.nan)
+    free_fit = None
+    if at_rest and no_delay and not _good_fit(prob, g):
+        free_fit = srivc(prob, _restart(f, 0.0), dmax=dmax)
+        at_rest = _bic_keeps_rest(prob, g, free_fit)
+    if at_rest and no_delay:
+        return g, {**_variances(g), "delay": dvar}
+    if not no_delay:
+        return None
+    # Not at rest: the free initial state, no delay, from stage 1 (not from the at-rest fit:
+    # that one answered another question).
+    g = free_fit or srivc(prob, _restart(f, 0.0), dmax=dmax)
+    probe = _probe(prob, g, dmax, z_keep)
+    if probe is not None and probe[1]:
+        return g, {**_variances(g), "delay": probe[0]}
+    return None
+
+
+def _delay_stage(prob: Problem, f: Fit, free: bool, dmax: float,
+                 z_keep: float) -> tuple[Fit, dict[str, float]]:
+    """Joint SRIVC iterations with the delay (free unless fixed); a free delay within
+    z_keep standard errors of zero is fixed there again. The delay's variance stays the free
+    fit's."""
+    f = srivc(prob, f, dmax=dmax, free_delay=free, max_step=2 * prob.dt)
+    var = _variances(f)
+    if free and math.isfinite(var["delay"]) and abs(f.delay) <= z_keep * math.sqrt(var["delay"]):
+        # Starting from the free fit, a few steps settle the small change (cheap).
+        g = srivc(prob, _restart(f, 0.0), dmax=dmax, max_iter=6)
+        if g.converged and g.theta[0] > 0:
+            f, var = g, {**_variances(g), "delay": var["delay"]}
+    return f, var
+
+
+def _noise_stage(prob: Problem, f: Fit, var: dict[str, float], dmax: float,
+                 free: bool) -> tuple[Fit, dict[str, float], str]:
+    """RIVC with an AR noise model when the residual of f is significantly coloured (the
+    initial-state model kept, the delay moved with the other parameters unless it was
+    fixed); (fit, variances, 'white' or 'AR(p)')."""
+    if not (f.theta[0] > 0 and math.isfinite(f.delay)):
+        return f, var, "white"
+    jf = joint.with_noise_model([prob], joint.JointFit([f], free_delay=free), dmax=dmax,
+                                max_step=2 * prob.dt if free else 0.0)
+    if jf.noise is None or not jf.converged:
+        return f, var, "white"
+    v = jf.variances()
+    return jf.fits[0], {**v, "delay": v["delay"] if free else var["delay"]}, \
+        noise.describe(jf.noise)
 
 
 # Real data: a poor model's misfit looks like strongly coloured noise, which the tests
@@ -137,7 +170,7 @@ def _probe(prob: Problem, f: Fit, dmax: float, z_keep: float) -> tuple[float, bo
     or None when f is no usable model."""
     if not (f.converged and f.theta[0] > 0):
         return None
-    p = prob.srivc_step(f, True, dmax, dmax)
+    p, _ = prob.srivc_step(f, True, dmax, dmax)
     cov = p.covariance() if p is not None else None
     if cov is None or not math.isfinite(cov[6, 6]):
         return None
@@ -170,8 +203,7 @@ def _prefer_rest(prob: Problem, f: Fit, dmax: float) -> tuple[Fit, bool]:
     chi2 = rest_statistic(prob, f)
     if not (math.isfinite(chi2) and chi2 <= 2 * math.log(prob.n)):
         return f, False
-    g = srivc(prob, Fit(f.theta.copy(), f.rss, f.delay), False, dmax, 0.0, max_iter=8,
-              rest=True)
+    g = srivc(prob, _restart(f, f.delay), dmax=dmax, max_iter=8, rest=True)
     if not (g.converged and g.theta[0] > 0):
         return f, False
     if not _good_fit(prob, g) and not _bic_keeps_rest(prob, g, f):
@@ -180,7 +212,9 @@ def _prefer_rest(prob: Problem, f: Fit, dmax: float) -> tuple[Fit, bool]:
 
 
 def _result(prob: Problem, t: np.ndarray, name: str, f: Fit, var: dict[str, float],
-            free: bool, dmax: float, warnings: list[str]) -> Identification:
+            free: bool, dmax: float) -> Identification:
+    f, var, noise_model = _noise_stage(prob, f, var, dmax, free)
+    warnings: list[str] = []
     if free and dmax > 0 and f.delay >= dmax - prob.dt:
         warnings.append(f"delay {f.delay:.3f} s is at the search limit {dmax:.3f} s")
     if not f.converged:
@@ -193,4 +227,5 @@ def _result(prob: Problem, t: np.ndarray, name: str, f: Fit, var: dict[str, floa
     x = np.array([T, zeta, k, b, f.delay, e0, e1])
     res = build(prob, t, x, var, "default", free, warnings)
     res.initial_state = "rest" if f.rest else "estimated"
+    res.noise_model = noise_model
     return res

@@ -45,6 +45,8 @@ class Fit:
     _inflation: float | None = field(default=None, repr=False)
     # At-rest fits: the left-out columns (F delta, sF delta, sF u_d) with X, Z, residual
     score_parts: tuple | None = field(default=None, repr=False)
+    # The solved step's system (X, Z, target, level, ub): what a multi-segment fit combines
+    system: tuple | None = field(default=None, repr=False)
 
     def covariance(self) -> np.ndarray | None:
         """SRIVC covariance of [p1, p2, k, bias, c0, c1, delay] (None before any SRIVC step)."""
@@ -160,8 +162,10 @@ class Problem:
         return simulate_window(self, T, zeta, k, delay, b, (e0, e1))
 
     def srivc_step(self, fit: Fit, free_delay: bool, max_step: float,
-                   dmax: float, rest: bool = False) -> Fit | None:
-        """One SRIVC iteration: prefilter 1/A, instruments from the model output.
+                   dmax: float, rest: bool = False) -> tuple[Fit | None, float]:
+        """One SRIVC iteration: prefilter 1/A, instruments from the model output. Returns the
+        next iterate (None when the sums are singular or the prefilter unusable) and the
+        output error of the input iterate `fit` (inf when not computed).
 
         rest=True: the window starts at rest in equilibrium (dy/dt = 0, y = y_eq = k u_before
         + bias), so the initial state is no free parameter. The regression then runs on
@@ -171,7 +175,7 @@ class Problem:
         theta, delay = fit.theta, fit.delay
         pf, exact = stable_prefilter(theta[0], theta[1], self.dt)
         if pf is None:
-            return None
+            return None, math.inf
         if self.compiled:
             return self._compiled_step(fit, pf, exact, free_delay, max_step, dmax, rest)
         X7, target = self.columns7(pf, delay)
@@ -195,39 +199,40 @@ class Problem:
         else:
             xhat = self.model_output(theta, delay) - level
         e = self.y - level - xhat
-        fit.cost = float(e @ e) if np.isfinite(e).all() else math.inf  # of the input iterate
+        cost = float(e @ e) if np.isfinite(e).all() else math.inf  # of the input iterate
         xf0, xf1, xf2 = self.foh(pf, xhat)
-        where = _columns_used(rest, free_delay)
+        where = columns_used(rest, free_delay)
         X = X7[:, where]
         Z = X.copy()
         Z[:, 0], Z[:, 1] = -xf2, -xf1
         th = solve_sums(Z, X, target)
         if th is None:
-            return None
+            return None, cost
         r = target - X @ th
         W = np.column_stack([g0, g1, uf1]) if rest else None
-        return self._finish(th, X, Z, r, W, where, rest, level, ub, delay, free_delay,
-                            max_step, dmax)
+        return self.finish(th, X, Z, r, W, where, rest, level, ub, delay, free_delay,
+                            max_step, dmax), cost
 
     def _compiled_step(self, fit: Fit, pf: Prefilter, exact: bool, free_delay: bool,
-                       max_step: float, dmax: float, rest: bool) -> Fit | None:
+                       max_step: float, dmax: float, rest: bool) -> tuple[Fit | None, float]:
         """srivc_step's body in one call of the C kernel (the numpy body is the reference)."""
         theta, delay = fit.theta, fit.delay
         ub, level, theta = self.rest_frame(theta, delay) if rest else (0.0, 0.0, theta)
         xsim = None if exact else self.model_output(theta, delay)
         v, frac = pf.delayed_input(self.u_full, self.start, self.n, delay, self.dt, 1)
-        th, fit.cost, X, Z, r, W = self._kstep(pf.kernel_coef(frac, self.hold), v, theta, rest,
-                                               ub, xsim, free_delay)
+        th, cost, X, Z, r, W = self._kstep(pf.kernel_coef(frac, self.hold), v, theta, rest,
+                                           ub, xsim, free_delay)
         if th is None:
-            return None
-        return self._finish(th, X, Z, r, W, _columns_used(rest, free_delay), rest, level, ub,
-                            delay, free_delay, max_step, dmax)
+            return None, cost
+        return self.finish(th, X, Z, r, W, columns_used(rest, free_delay), rest, level, ub,
+                            delay, free_delay, max_step, dmax), cost
 
-    def _finish(self, th: np.ndarray, X: np.ndarray, Z: np.ndarray, r: np.ndarray,
+    def finish(self, th: np.ndarray, X: np.ndarray, Z: np.ndarray, r: np.ndarray,
                 W: np.ndarray | None, where: list[int], rest: bool, level: float, ub: float,
                 delay: float, free_delay: bool, max_step: float, dmax: float) -> Fit:
         """The Fit of one solved SRIVC step (six-parameter form, delay moved by its column)."""
         eta = th[-1] if free_delay else 0.0
+        raw = th
         if rest:  # back to the six-parameter form, the initial state implied by equilibrium
             y0 = level + th[3]
             th = np.array([th[0], th[1], th[2], y0 - th[2] * ub, th[1] * y0, th[0] * y0])
@@ -238,12 +243,18 @@ class Problem:
             new_delay = min(max(delay + max(-max_step, min(max_step, step)), -self.dt), dmax)
         out = Fit(th[:6], float(r @ r), new_delay, rest=rest)
         out.cov_parts = (Z, r, where, th[2])
+        out.system = (X, Z, r + X @ raw, level, ub)
         if rest and not free_delay and W is not None:
             out.score_parts = (W, X, Z, r)
         return out
 
 
-def _columns_used(rest: bool, free_delay: bool) -> list[int]:
+def default_max_delay(prob: Problem, max_delay: float | None) -> float:
+    """Delay search limit [s]: min(0.5 s, 20 % of the interval) unless given."""
+    return max_delay if max_delay is not None else min(0.5, 0.2 * prob.n * prob.dt)
+
+
+def columns_used(rest: bool, free_delay: bool) -> list[int]:
     """Which of [p1, p2, k, bias, c0, c1, delay] a step's columns estimate."""
     return ([0, 1, 2, 3] if rest else [0, 1, 2, 3, 4, 5]) + ([6] if free_delay else [])
 
@@ -441,8 +452,9 @@ def output_cost(prob: Problem, fit: Fit) -> float:
     return c if math.isfinite(c) else math.inf
 
 
-def srivc(prob: Problem, start: Fit, free_delay: bool, dmax: float, max_step: float,
-          max_iter: int = 40, tol: float = 1e-6, rest: bool = False) -> Fit:
+def srivc(prob: Problem, start: Fit, *, dmax: float, free_delay: bool = False,
+          max_step: float = 0.0, max_iter: int = 40, tol: float = 1e-6,
+          rest: bool = False) -> Fit:
     """SRIVC iterations from `start` until theta and the delay settle.
 
     SRIVC is not a descent method, so every iterate's output error is checked (each step
@@ -451,10 +463,21 @@ def srivc(prob: Problem, start: Fit, free_delay: bool, dmax: float, max_step: fl
     constant or its output error grows well past the best (divergence, e.g. a delay walking
     away on noisy data)."""
     floor = 1e-20 * (float(prob.y @ prob.y) + 1.0)  # exact data: costs are rounding noise
+    return iterate(lambda f: prob.srivc_step(f, free_delay, max_step, dmax, rest), start,
+                   dt=prob.dt, floor=floor, max_iter=max_iter, tol=tol,
+                   final_cost=lambda f: output_cost(prob, f))
+
+
+def iterate(step, start, *, dt: float, floor: float, max_iter: int, tol: float, final_cost):
+    """The (R)IVC iteration driver shared by one segment (Fit) and many (joint.JointFit):
+    step(cur) -> (next iterate or None, criterion of cur); the best iterate by the criterion
+    is kept, a real time constant lost or a criterion grown past 1.5 x the best stops it
+    (not converged); final_cost(it) is the criterion of the last iterate."""
     cur = start
-    best: Fit | None = None
+    best = None
+    change = dchange = math.inf
     for it in range(1, max_iter + 1):
-        nxt = prob.srivc_step(cur, free_delay, max_step, dmax, rest)  # sets cur.cost
+        nxt, cur.cost = step(cur)
         if it > 1 and cur.cost is not None:
             if best is None or cur.cost <= best.cost + floor:
                 best = cur
@@ -466,8 +489,9 @@ def srivc(prob: Problem, start: Fit, free_delay: bool, dmax: float, max_step: fl
             out.converged = False
             return out
         nxt.iterations = it
-        change = np.max(np.abs(nxt.theta[:3] - cur.theta[:3]) / (np.abs(cur.theta[:3]) + 1e-12))
-        dchange = abs(nxt.delay - cur.delay) / prob.dt
+        change = float(np.max(np.abs(nxt.theta[:3] - cur.theta[:3])
+                              / (np.abs(cur.theta[:3]) + 1e-12)))
+        dchange = abs(nxt.delay - cur.delay) / dt
         cur = nxt
         if change < tol and dchange < 1e-3:
             cur.converged = True
@@ -475,7 +499,7 @@ def srivc(prob: Problem, start: Fit, free_delay: bool, dmax: float, max_step: fl
     # Rounding can keep the last digits moving; only a real wander counts as not converged.
     cur.converged = change < 1e-4 and dchange < 1e-2
     if best is not None and best.cost is not None and cur.cost is None:
-        cur.cost = output_cost(prob, cur)
+        cur.cost = final_cost(cur)
         if cur.cost > best.cost + floor:
             return best
     return cur

@@ -1,0 +1,316 @@
+"""One channel from all its excitation segments: the joint fit and the evidence around it.
+
+    res, evidence = identify_segments([(t, u, y), ...], name="roll")
+
+Each segment is first identified alone (mavid.identify.identify: its own estimate, the
+scatter that is evidence). The channel's model is then the joint multi-segment (R)IVC fit
+(mavid.identify.joint: common T, zeta, k, delay; each segment its own trim and initial
+state; the AR noise model when the residual is coloured). With two or more segments every
+segment is left out once: the model fitted without it predicts it (`validation_fit_percent`),
+its own estimate is compared with the others' (a segment that disagrees is caught, and with
+three or more segments left out of the final fit), and the leave-one-out estimates give the
+segment jackknife variance. The 95 % interval is the wider of the model covariance's and the
+jackknife's (Student t with S - 1 degrees of freedom): never narrower than the evidence.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import stats
+
+from mavid.errors import MavidError
+from mavid.identify import noise
+from mavid.identify.covariance import Z95
+from mavid.identify.joint import (
+    JointFit,
+    joint_srivc,
+    nuisance_fit,
+    with_noise_model,
+)
+from mavid.identify.outcome import quality_warnings
+from mavid.identify.result import Identification, nrmse_fit
+from mavid.identify.srivc import Fit, Problem, default_max_delay
+
+Window = tuple[np.ndarray, np.ndarray, np.ndarray]
+# A lone segment has no scatter to measure: its model interval is widened by this factor
+# (calibrated by `mavid bench gusts`: single-segment flights' model intervals under-cover).
+ONE_SEGMENT_WIDEN = 1.5
+# A model fitted without a segment "predicts" it when its NRMSE fit there is at most this many
+# points below the joint model's (which saw it), both with the segment's trim and initial
+# state refitted: in gusty air the fit % itself is low for any model, the deficit is not.
+VALIDATION_MARGIN = 10.0
+# ... and a segment whose parameters differ significantly disagrees only when that model also
+# predicts it at least this many points worse than the joint model.
+DISAGREE_DEFICIT = 2.0
+# Familywise level of the segment-agreement test (Bonferroni over segments x parameters).
+AGREE_ALPHA = 0.01
+PARAMS = ("T", "zeta", "k")
+
+
+@dataclass
+class SegmentEvidence:
+    """One segment [t0, t1] (s): its own fit (or why none), and, when the channel has other
+    segments, what the fit without it says: its parameters, how well it predicts this
+    segment (NRMSE fit %), the largest |z| of own vs. leave-one-out, and the verdict."""
+
+    t0: float
+    t1: float
+    own: Identification | None = None
+    error: str | None = None
+    loo: tuple[float, float, float] | None = None
+    validation_fit_percent: float = math.nan
+    z: float = math.nan
+    agrees: bool = True
+    joint_fit_percent: float = math.nan  # the joint model's prediction of it, same procedure
+    used: bool = False
+
+    def to_dict(self) -> dict:
+        d: dict = {"t0": self.t0, "t1": self.t1, "used": self.used, "agrees": self.agrees}
+        if self.own is not None:
+            d.update(T=self.own.T, zeta=self.own.zeta, k=self.own.k, delay=self.own.delay,
+                     fit_percent=self.own.fit_percent, T_ci=list(self.own.T_ci),
+                     zeta_ci=list(self.own.zeta_ci), k_ci=list(self.own.k_ci))
+        else:
+            d["error"] = self.error
+        d["validation_fit_percent"] = self.validation_fit_percent
+        d["z"] = self.z
+        return d
+
+
+def identify_segments(windows: list[Window], *, name: str = "data", input_hold: str = "zoh",
+                      max_delay: float | None = None,
+                      own: list[Identification | str] | None = None,
+                      ) -> tuple[Identification | None, list[SegmentEvidence]]:
+    """The joint model of all windows (t [s], u, y on one uniform step) and each segment's
+    evidence; None when no segment can be identified. `own`: the segments' single fits
+    when already known (else computed with the default method)."""
+    from mavid.identify import identify  # the package entry point (imports this module)
+
+    ev: list[SegmentEvidence] = []
+    for i, (t, u, y) in enumerate(windows):
+        e = SegmentEvidence(float(t[0]), float(t[-1])) if t.size else SegmentEvidence(0, 0)
+        r = own[i] if own is not None else None
+        if r is None:
+            try:
+                with np.errstate(all="ignore"):
+                    r = identify(t, u, y, input_hold=input_hold, name=name)
+            except MavidError as exc:
+                r = str(exc)
+            except (ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
+                r = f"estimator failed ({type(exc).__name__}: {exc})"
+        if isinstance(r, Identification) and r.T > 0 and math.isfinite(r.fit_percent):
+            e.own, e.used = r, True
+        else:
+            e.error = r if isinstance(r, str) else "no finite fit"
+        ev.append(e)
+    used = [i for i, e in enumerate(ev) if e.used]
+    if not used:
+        return None, ev
+    data = [_problem(windows[i], input_hold) for i in used]
+    # Backward elimination: the worst disagreeing segment leaves and the rest is refitted
+    # (an outlier also drags every leave-one-out fit that contains it), while a majority
+    # stays and at least two segments remain.
+    max_out, n_out = (len(used) - 1) // 2, 0
+    with np.errstate(all="ignore"):
+        while True:
+            jf, loo = _fit_with_evidence(data, [ev[i] for i in used], max_delay)
+            bad = [j for j, i in enumerate(used) if not ev[i].agrees]
+            if jf is None or not bad or len(used) - 1 < 2 or n_out >= max_out:
+                break
+            n_out += 1
+            worst = max(bad, key=lambda j: ev[used[j]].z)
+            ev[used[worst]].used = False
+            used.pop(worst)
+            data.pop(worst)
+    if jf is None:
+        return None, ev
+    res = _result(data, jf, loo, [ev[i] for i in used], ev, windows, used)
+    return res, ev
+
+
+def _problem(w: Window, hold: str) -> tuple[Problem, np.ndarray, float, float]:
+    """The segment's Problem on mean-removed signals, its time axis and the means (u0, y0)."""
+    t, u, y = w
+    u0, y0 = float(np.mean(u)), float(np.mean(y))
+    dt = float(np.median(np.diff(t)))
+    return Problem(u - u0, y - y0, 0, u.size, dt, hold), t, u0, y0
+
+
+def _joint(probs: list[Problem], start: list[Fit], delay0: float, dmax: float,
+           d: np.ndarray | None = None) -> JointFit:
+    """Free-delay joint fit, the noise model when needed, the delay fixed at zero again when
+    it is not significant (threshold of the single fit: max(1.96, sqrt(ln N)))."""
+    dt = probs[0].dt
+    jf = joint_srivc(probs, start, free_delay=True, dmax=dmax, max_step=2 * dt, d=d)
+    if d is None and jf.theta[0] > 0:
+        jf = with_noise_model(probs, jf, dmax=dmax, max_step=2 * dt)
+    var = jf.variances()["delay"]
+    n = sum(p.n for p in probs)
+    if math.isfinite(var) and abs(jf.delay) <= max(Z95, math.sqrt(math.log(n))) * math.sqrt(var):
+        fixed = [Fit(f.theta.copy(), f.rss, 0.0, rest=f.rest) for f in jf.fits]
+        g = joint_srivc(probs, fixed, free_delay=False, dmax=dmax, d=jf.noise, max_iter=15)
+        if g.theta[0] > 0 and g.cov is not None:
+            g.noise, g.extra["delay_var"] = jf.noise, var
+            return g
+    jf.extra["delay_var"] = var
+    return jf
+
+
+def _start(probs: list[Problem], evs: list[SegmentEvidence]) -> tuple[list[Fit], float]:
+    """Starting iterate: the median of the segments' own estimates, each segment's trim and
+    initial state by least squares under it."""
+    T, z, k, d = (float(np.median([getattr(e.own, a) for e in evs]))
+                  for a in ("T", "zeta", "k", "delay"))
+    return [Fit(nuisance_fit(p, T, z, k, d)[0], 0.0, d) for p in probs], d
+
+
+def _fit_with_evidence(data: list, evs: list[SegmentEvidence], max_delay: float | None
+                       ) -> tuple[JointFit | None, list[JointFit]]:
+    """The joint fit of all `data` segments and, with two or more, each leave-one-out fit
+    (from the joint solution, with its noise model), filling in the segments' evidence."""
+    probs = [p for p, *_ in data]
+    dmax = min(default_max_delay(p, max_delay) for p in probs)
+    start, d0 = _start(probs, evs)
+    jf = _joint(probs, start, d0, dmax)
+    if not jf.theta[0] > 0:
+        return None, []
+    loo: list[JointFit] = []
+    if len(probs) < 2:
+        return jf, loo
+    for s in range(len(probs)):
+        others = [j for j in range(len(probs)) if j != s]
+        g = joint_srivc([probs[j] for j in others], [jf.fits[j] for j in others],
+                        free_delay=jf.free_delay, dmax=dmax, max_step=2 * probs[0].dt,
+                        d=jf.noise, max_iter=10, tol=1e-5)
+        loo.append(g)
+        T, zeta, k, delay = g.params()
+        e = evs[s]
+        e.loo = (T, zeta, k)
+        if not g.theta[0] > 0:
+            e.validation_fit_percent = -math.inf
+            continue
+        _, yhat = nuisance_fit(probs[s], T, zeta, k, delay)
+        e.validation_fit_percent = nrmse_fit(probs[s].y, yhat)
+        e.joint_fit_percent = nrmse_fit(probs[s].y, nuisance_fit(probs[s], *jf.params())[1])
+        var = g.variances()
+        zs = []
+        for a, v in zip(PARAMS, (T, zeta, k), strict=True):
+            ci = getattr(e.own, f"{a}_ci")
+            # rounding-level differences of exact fits agree
+            own_var = ((ci[1] - ci[0]) / (2 * Z95)) ** 2 + (1e-9 * abs(v)) ** 2
+            den = math.sqrt(own_var + var[a]) if math.isfinite(own_var + var[a]) else math.nan
+            zs.append(abs(getattr(e.own, a) - v) / den if den > 0 else math.nan)
+        e.z = max(zs) if all(math.isfinite(x) for x in zs) else math.nan
+    z_crit = float(stats.norm.isf(AGREE_ALPHA / (2 * len(PARAMS) * len(probs))))
+    for e in evs:
+        # Significantly different parameters, and the others' model predicts it worse than
+        # the joint one: single-segment intervals alone are too optimistic in gusty air.
+        deficit = e.joint_fit_percent - e.validation_fit_percent
+        e.agrees = not (e.z > z_crit and not deficit <= DISAGREE_DEFICIT)
+    return jf, loo
+
+
+def _intervals(jf: JointFit, loo: list[JointFit]) -> tuple[dict[str, tuple], list[str], dict]:
+    """95 % intervals of T, zeta, k (and the delay): the model covariance's, widened to the
+    segment jackknife's where that is wider, or by ONE_SEGMENT_WIDEN for a lone segment."""
+    T, zeta, k, delay = jf.params()
+    var = jf.variances()
+    notes: list[str] = []
+    est = {"T": T, "zeta": zeta, "k": k}
+    half = {a: Z95 * math.sqrt(var[a]) if var[a] >= 0 else math.nan for a in PARAMS}
+    parts: dict = {"model": dict(half), "S": len(loo)}
+    ok = [g for g in loo if g.theta[0] > 0]
+    S = len(loo)
+    if S >= 2 and len(ok) == S:
+        q = float(stats.t.isf(0.025, S - 1))
+        vals = np.array([g.params()[:3] for g in ok])
+        jack = (S - 1) / S * np.sum((vals - vals.mean(axis=0)) ** 2, axis=0)
+        parts["jack_sd"] = {a: math.sqrt(jack[i]) for i, a in enumerate(PARAMS)}
+        for i, a in enumerate(PARAMS):
+            half[a] = max(half[a], q * math.sqrt(jack[i]))
+    elif S == 0:
+        notes.append("one excitation segment only: no segment left out to validate on; "
+                     f"intervals widened x{ONE_SEGMENT_WIDEN:g}")
+        half = {a: h * ONE_SEGMENT_WIDEN for a, h in half.items()}
+    parts["half"] = dict(half)
+    cis = {a: (est[a] - half[a], est[a] + half[a]) for a in PARAMS}
+    dv = jf.extra.get("delay_var", var["delay"])
+    cis["delay"] = ((delay - Z95 * math.sqrt(dv), delay + Z95 * math.sqrt(dv))
+                    if math.isfinite(dv) and dv >= 0 else (math.nan, math.nan))
+    return cis, notes, parts
+
+
+def _result(data: list, jf: JointFit, loo: list[JointFit], evs: list[SegmentEvidence],
+            all_ev: list[SegmentEvidence], windows: list[Window], used: list[int]
+            ) -> Identification:
+    """The channel's Identification from the joint fit: pooled fit % over the segments,
+    the combined intervals, validation and agreement."""
+    T, zeta, k, delay = jf.params()
+    cis, notes, parts = _intervals(jf, loo)
+    ts, ys, yms, us, biases = [], [], [], [], []
+    num = den = 0.0
+    sep = np.array([np.nan])
+    for (prob, t, u0, y0), f in zip(data, jf.fits, strict=True):
+        yhat = prob.model_output(f.theta, f.delay)
+        num += float(np.sum((prob.y - yhat) ** 2))
+        den += float(np.sum((prob.y - np.mean(prob.y)) ** 2))
+        for lst, v in ((ts, t), (ys, prob.y + y0), (yms, yhat + y0), (us, prob.u + u0)):
+            lst.extend([v, sep])
+        biases.append(f.theta[3] + y0 - k * u0)
+    fit = 100.0 * (1.0 - math.sqrt(num / den)) if den > 0 else math.nan
+    n = sum(p.n for p, *_ in data)
+    t_all = np.concatenate(ts[:-1])
+    res = Identification(
+        T=T, zeta=zeta, k=k, delay=delay, bias=float(np.median(biases)),
+        T_ci=cis["T"], zeta_ci=cis["zeta"], k_ci=cis["k"], delay_ci=cis["delay"],
+        fit_percent=fit, residual_rms=math.sqrt(num / n), n_samples=n, method="default",
+        t_start=float(np.nanmin(t_all)), t_end=float(np.nanmax(t_all)),
+        t=t_all, y=np.concatenate(ys[:-1]), y_model=np.concatenate(yms[:-1]),
+        u=np.concatenate(us[:-1]), initial_state="estimated",
+        noise_model=noise.describe(jf.noise))
+    res.segments = [e.to_dict() for e in all_ev]
+    res.interval_parts = parts
+    for note in notes:
+        res.warn(note, untrustworthy=False)
+    if not jf.converged:
+        res.warn("joint (R)IVC iterations did not converge")
+    _validation(res, evs, all_ev)
+    quality_warnings(res)
+    return res
+
+
+def _validation(res: Identification, evs: list[SegmentEvidence],
+                all_ev: list[SegmentEvidence]) -> None:
+    """validation_fit_percent (pooled over the left-out segments) and the trust verdict."""
+    for e in all_ev:
+        if e.own is not None and not e.used:
+            res.warn(f"segment {e.t0:.1f}-{e.t1:.1f} s disagrees with the others (own T "
+                     f"{e.own.T:.3g} s, zeta {e.own.zeta:.2f}, k {e.own.k:.3g} vs "
+                     f"{_fmt(e.loo)}; max |z| {e.z:.1f}, predicted at "
+                     f"{e.validation_fit_percent:.0f} %): left out of the fit",
+                     untrustworthy=False)
+    if len(evs) < 2:
+        return
+    v = [e.validation_fit_percent for e in evs]
+    res.validation_fit_percent = float(np.mean(v)) if all(math.isfinite(x) for x in v) \
+        else -math.inf
+    for e in evs:
+        if not e.agrees:
+            res.warn(f"segment {e.t0:.1f}-{e.t1:.1f} s disagrees with the others (own T "
+                     f"{e.own.T:.3g} s, zeta {e.own.zeta:.2f}, k {e.own.k:.3g} vs "
+                     f"{_fmt(e.loo)}; max |z| {e.z:.1f}, predicted at "
+                     f"{e.validation_fit_percent:.0f} %)")
+    for e in evs:
+        if not e.validation_fit_percent >= e.joint_fit_percent - VALIDATION_MARGIN:
+            res.warn(f"segment {e.t0:.1f}-{e.t1:.1f} s is not predicted by the model fitted "
+                     f"without it (fit {e.validation_fit_percent:.0f} % vs "
+                     f"{e.joint_fit_percent:.0f} % of the joint model)")
+
+
+def _fmt(loo: tuple[float, float, float] | None) -> str:
+    if loo is None:
+        return "the others' fit failed"
+    return f"T {loo[0]:.3g} s, zeta {loo[1]:.2f}, k {loo[2]:.3g} without it"

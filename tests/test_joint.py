@@ -1,0 +1,140 @@
+"""All of a channel's segments in one fit: exact recovery, the noise model, intervals that
+hold, the leave-one-segment-out evidence (mavid.identify.segmented / joint / noise)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy import signal, stats
+
+from mavid.bench import gusts
+from mavid.identify import identify, kernel, noise
+from mavid.identify.segmented import identify_segments
+from mavid.model import response
+
+TRUTH = {"T": 0.45, "zeta": 0.7, "k": 1.3, "delay": 0.03, "bias": 0.4}
+
+
+def _flight(seed: int, sigma: float, kinds=("step", "chirp", "step", "chirp"), truth=TRUTH):
+    rng = np.random.default_rng(seed)
+    _, t, u, y = gusts.flight(rng, sigma, list(kinds), dict(truth))
+    return t, u, y
+
+
+def test_noise_free_multi_segment_recovers_parameters_exactly():
+    rng = np.random.default_rng(1)
+    u = gusts.stick(rng, ["step", "chirp", "step"], TRUTH["T"])
+    t = np.arange(u.size) * gusts.DT
+    y = response(TRUTH["T"], TRUTH["zeta"], TRUTH["k"], TRUTH["delay"], TRUTH["bias"], u,
+                 gusts.DT)
+    w = gusts.windows(t, u, y)
+    assert len(w) == 3
+    res, ev = identify_segments(w)
+    for a in ("T", "zeta", "k", "delay"):
+        assert getattr(res, a) == pytest.approx(TRUTH[a], rel=1e-8, abs=1e-10)
+    assert res.bias == pytest.approx(TRUTH["bias"], abs=1e-8)
+    assert res.validation_fit_percent > 99.99
+    assert res.trustworthy and all(e.agrees and e.used for e in ev)
+    assert res.noise_model == "white"
+    d = res.to_dict()
+    assert d["validation_fit_percent"] > 99.99 and len(d["segment_fits"]) == 3
+
+
+def test_kernel_and_numpy_paths_agree_on_the_joint_fit():
+    w = gusts.windows(*_flight(3, 0.05))
+    a, _ = identify_segments(w)
+    with kernel.disabled():
+        b, _ = identify_segments(w)
+    assert a.noise_model == b.noise_model and a.noise_model.startswith("AR")
+    for name in ("T", "zeta", "k", "delay", "validation_fit_percent"):
+        assert getattr(a, name) == pytest.approx(getattr(b, name), rel=1e-7)
+
+
+def test_ljung_box_tells_white_from_coloured():
+    rng = np.random.default_rng(0)
+    white = [rng.standard_normal(2000) for _ in range(3)]
+    coloured = [signal.lfilter([1.0], [1.0, -0.9], e) for e in white]
+    assert noise.ljung_box(white)[1] > 1e-3
+    assert noise.is_coloured(coloured, 1e6)
+    assert not noise.is_coloured([1e-12 * e for e in coloured], 1e6)  # rounding level: exact
+    d = noise.fit_ar(coloured)
+    assert d[:2] == pytest.approx([1.0, -0.9], abs=0.03)
+    assert noise.ljung_box(noise.whiten(d, *coloured))[1] > 1e-3
+
+
+def test_white_noise_trial_does_not_pay_for_a_noise_model():
+    rng = np.random.default_rng(4)
+    u = gusts.stick(rng, ["step"], 0.5)
+    t = np.arange(u.size) * gusts.DT
+    y = response(0.5, 0.5, 1.0, 0.0, 0.0, u, gusts.DT) + 0.002 * rng.standard_normal(u.size)
+    assert identify(t, u, y).noise_model == "white"
+
+
+def test_gusts_get_the_noise_model_and_beat_a_single_segment():
+    t, u, y = _flight(7, 0.05)
+    res, ev = identify_segments(gusts.windows(t, u, y))
+    assert res.noise_model.startswith("AR")
+    err = max(abs(getattr(res, a) - TRUTH[a]) / TRUTH[a] for a in ("T", "zeta", "k"))
+    assert err < 0.1
+    for a in ("T", "zeta", "k"):
+        lo, hi = getattr(res, f"{a}_ci")
+        assert lo <= TRUTH[a] <= hi
+
+
+def test_a_segment_that_disagrees_is_caught_and_left_out():
+    t, u, y = _flight(11, 0.0, kinds=("step", "chirp", "step", "chirp", "step"))
+    # the fourth manoeuvre flown by another vehicle: T 40 % longer, k 30 % higher
+    other = response(1.4 * TRUTH["T"], TRUTH["zeta"], 1.3 * TRUTH["k"], TRUTH["delay"],
+                     TRUTH["bias"], u, gusts.DT)
+    rng = np.random.default_rng(2)
+    w = gusts.windows(t, u, y)
+    assert len(w) == 5
+    bad_t0, bad_t1 = w[3][0][0], w[3][0][-1]
+    m = (t >= bad_t0) & (t <= bad_t1)
+    y = np.where(m, other, y) + 0.003 * rng.standard_normal(t.size)
+    res, ev = identify_segments(gusts.windows(t, u, y))
+    bad = [e for e in ev if not e.used]
+    assert len(bad) == 1 and bad[0].t0 == pytest.approx(bad_t0)
+    assert any("disagrees" in w for w in res.warnings)
+    for a in ("T", "zeta", "k"):
+        assert getattr(res, a) == pytest.approx(TRUTH[a], rel=0.02)
+
+
+def test_two_disagreeing_segments_are_not_trustworthy():
+    t, u, y = _flight(12, 0.0, kinds=("step", "chirp"))
+    other = response(1.5 * TRUTH["T"], TRUTH["zeta"], TRUTH["k"], TRUTH["delay"],
+                     TRUTH["bias"], u, gusts.DT)
+    w = gusts.windows(t, u, y)
+    assert len(w) == 2
+    m = t >= w[1][0][0]
+    rng = np.random.default_rng(3)
+    y = np.where(m, other, y) + 0.003 * rng.standard_normal(t.size)
+    res, ev = identify_segments(gusts.windows(t, u, y))
+    assert not res.trustworthy
+    assert all(e.used for e in ev) and not all(e.agrees for e in ev)
+
+
+def test_one_segment_says_so_and_widens():
+    t, u, y = _flight(5, 0.01, kinds=("chirp",))
+    w = gusts.windows(t, u, y)
+    res, _ = identify_segments(w)
+    own = identify(*w[0])
+    assert any("one excitation segment only" in m for m in res.warnings)
+    assert (res.T_ci[1] - res.T_ci[0]) > (own.T_ci[1] - own.T_ci[0])
+
+
+def test_coverage_on_a_seeded_set_of_light_gust_flights():
+    """40 flights in light gusts: each 95 % interval must contain the truth in at least 33
+    (P(X <= 32 | n=40, p=0.95) < 0.3 %) and not be uselessly wide."""
+    n, cover, width = 40, {"T": 0, "zeta": 0, "k": 0}, []
+    rng = np.random.default_rng(2026)
+    for _ in range(n):
+        truth, t, u, y = gusts.flight(rng, gusts.LEVELS["light"], ["step", "chirp", "step"])
+        res, _ = identify_segments(gusts.windows(t, u, y))
+        for a in cover:
+            lo, hi = getattr(res, f"{a}_ci")
+            cover[a] += lo <= truth[a] <= hi
+            width.append((hi - lo) / 2 / truth[a])
+    assert stats.binom.cdf(32, n, 0.95) < 0.003
+    assert all(c >= 33 for c in cover.values()), cover
+    assert np.median(width) < 0.1
