@@ -56,12 +56,29 @@ class ChannelResult:
     n_identified: int = 0
     n_agree: int = 0
     warnings: list[str] = field(default_factory=list)
+    segment: object = None  # mavid.modes.gate.SegmentInfo of the reported segment
+    frequency: dict | None = None  # mavid.frequency.channel: measured response vs the model
+    response: object = field(default=None, repr=False)  # its FrequencyResponse (plots)
+
+    def _modes(self) -> dict:
+        """mode / expected_k of the reported fit (null when unknown), excluded segments."""
+        info = self.segment
+        d = {"mode": getattr(info, "mode", None),
+             "expected_k": getattr(info, "expected_k", None),
+             "expected_k_basis": (info.link.basis or None) if info is not None else None}
+        ch = self.channel
+        if ch is not None and getattr(ch, "excluded", None):
+            d["excluded_segments"] = list(ch.excluded)
+        if ch is not None and getattr(ch, "not_links", None):
+            d["not_a_link_in"] = dict(ch.not_links)
+        return d
 
     def to_dict(self) -> dict:
         if self.result is None:
             d: dict = {"name": self.name, "error": self.error or "not identifiable"}
             if self.channel is not None:
                 d["source"] = self.channel.source
+            d.update(self._modes())
             if self.warnings:
                 d["warnings"] = list(self.warnings)
             return d
@@ -75,6 +92,9 @@ class ChannelResult:
         d["dt"] = ch.dt if ch is not None else None
         d["segments"] = {"found": self.n_segments, "identified": self.n_identified,
                          "agree": self.n_agree}
+        d.update(self._modes())
+        if self.frequency is not None:
+            d["frequency"] = self.frequency
         return d
 
 
@@ -100,6 +120,7 @@ class AnalysisReport:
             "duration": self.duration,
             "sysid": self.log.sysid,
             "vehicle_type": self.log.vehicle_type,
+            **_identity(self.log),
             "method": self.method,
             "parse": self.log.stats.summary(),
             "parse_notes": list(self.log.stats.notes),
@@ -108,6 +129,35 @@ class AnalysisReport:
         }
         d.update(self.sections)
         return json_safe(d)
+
+
+def flight_section(log: FlightLog, chans: dict) -> dict | None:
+    """The mode timeline and flight phases the channels were gated with (JSON form, times
+    since the log start); None for a text trial."""
+    if log.format == "text":
+        return None
+    ctx = next((c.context for c in chans.values() if getattr(c, "context", None) is not None),
+               None)
+    if ctx is None:
+        from mavid.modes import mode_timeline
+
+        return {"modes": mode_timeline(log).to_dict(_origin(log)),
+                "phases": {"source": "no channel data", "known": False, "airborne": []}}
+    return ctx.to_dict()
+
+
+def _origin(log: FlightLog) -> float:
+    lo, _ = log_span(log)
+    return lo
+
+
+def _identity(log: FlightLog) -> dict:
+    """The board's unique id and where it came from (None when the log has none)."""
+    from mavid.logs.identity import board_uid
+
+    uid = board_uid(log)
+    return {"vehicle_uid": uid[0] if uid else None,
+            "vehicle_uid_source": uid[1] if uid else None}
 
 
 def add_section(report: AnalysisReport, name: str, value: object) -> None:
@@ -139,7 +189,7 @@ def log_duration(log: FlightLog) -> float:
 def analyze_log(path: str | Path, *, channels: list[str] | None = None, t0: float | None = None,
                 t1: float | None = None, sysid: int | None = None, method: str = "default",
                 progress: bool = False, log: FlightLog | None = None,
-                drop: bool = True) -> AnalysisReport:
+                drop: bool = True, frequency: bool = True) -> AnalysisReport:
     """Load (unless `log` is given), extract channels, identify each, and (drop=True) report
     the payload drop; never raises for a channel that cannot be identified (its
     ChannelResult carries the reason)."""
@@ -154,6 +204,11 @@ def analyze_log(path: str | Path, *, channels: list[str] | None = None, t0: floa
     t_id = time.perf_counter() - tic - t_load - t_chan
     report = AnalysisReport(str(path), log.format, log_duration(log), log, results, method,
                             {"load": t_load, "channels": t_chan, "identify": t_id})
+    add_section(report, "flight", flight_section(log, chans))
+    if frequency:  # the model checked against the measured frequency response (issue 16)
+        from mavid.frequency.channel import attach_frequency
+
+        attach_frequency(report)
     if drop:
         attach_drop(report, chans, method)
     return report
@@ -203,13 +258,14 @@ def identify_channel(name: str, ch: Channel | ChannelError, *, t0: float | None 
     ranked = sorted(segs, key=lambda s: -excitation(ch.t, ch.u, s))[:MAX_SEGMENTS]
     if len(segs) > MAX_SEGMENTS:
         out.warnings.append(f"identified the {MAX_SEGMENTS} most excited of {len(segs)} segments")
-    wins = []
-    for seg in sorted(ranked):
+    wins, order = [], sorted(ranked)
+    for seg in order:
         t, u, y = ch.window(*seg)
         wins.append((t, u, y))
         try:
             with np.errstate(all="ignore"):
                 res = identify(t, u, y, method=method)
+            _check_gain(res, getattr(ch, "segment_info", {}).get(seg))
             out.segment_results.append((seg, res))
         except MavidError as exc:
             out.segment_results.append((seg, str(exc)))
@@ -227,30 +283,63 @@ def identify_channel(name: str, ch: Channel | ChannelError, *, t0: float | None 
                      f"{'the only segment' if n == 1 else f'all {n} segments'} ({why})")
         return out
     if method == "default":
-        _joint(out, wins, ok)
+        _joint(out, ch, order, wins)
         if out.result is not None:
             return out
     trusted = [r for r in ok if r.trustworthy]
     best = max(trusted or ok, key=lambda r: r.fit_percent)
     out.result = best
+    info = {id(r): s for s, r in out.segment_results}
+    out.segment = getattr(ch, "segment_info", {}).get(info.get(id(best)))
     out.n_agree = sum(1 for r in ok if _agrees(r, best))
     return out
 
 
-def _joint(out: ChannelResult, wins: list, ok: list[Identification]) -> None:
-    """The channel's model from all its identified segments at once (common T, zeta, k,
-    delay; each segment its own trim and initial state), with leave-one-segment-out
-    validation and the segments' agreement (mavid.identify.segmented)."""
+def _joint(out: ChannelResult, ch: Channel, segs: list, wins: list) -> None:
+    """The channel's model from all its identified segments flown in one mode at once
+    (common T, zeta, k, delay; each segment its own trim and initial state), with
+    leave-one-segment-out validation and the segments' agreement (mavid.identify.segmented).
+    With segments in several modes (different links, different k) the mode with the most
+    identified segments is fitted; the others are named in a warning."""
+    infos = getattr(ch, "segment_info", {})
     own = [r if isinstance(r, Identification) else None for _, r in out.segment_results]
+    groups: dict[str, list[int]] = {}
+    for i, seg in enumerate(segs):
+        if own[i] is not None:
+            info = infos.get(seg)
+            groups.setdefault(info.mode if info is not None else "", []).append(i)
+    if not groups:
+        return
+    mode = max(groups, key=lambda m: len(groups[m]))
+    idx = groups[mode]
     try:
         with np.errstate(all="ignore"):
-            res, ev = identify_segments(wins, name=out.name, own=own)
+            res, ev = identify_segments([wins[i] for i in idx], name=out.name,
+                                        own=[own[i] for i in idx])
     except (MavidError, ValueError, ArithmeticError, np.linalg.LinAlgError):
         return
     if res is None:
         return
+    others = sorted(m for m in groups if m != mode)
+    if others:
+        res.warn(f"{sum(len(groups[m]) for m in others)} segment(s) flown in "
+                 f"{', '.join(others)} left out of the joint {mode} fit", untrustworthy=False)
+    out.segment = infos.get(segs[idx[0]])
+    _check_gain(res, out.segment)
     out.result = res
     out.n_agree = sum(1 for e in ev if e.used and e.agrees)
+
+
+def _check_gain(res: Identification, info) -> None:
+    """A fit whose k contradicts what the log's parameters predict for the segment's flight
+    mode (sign, or beyond a factor of 2) is not trustworthy; the warning says why."""
+    from mavid.modes import plausibility
+
+    if info is None:
+        return
+    why = plausibility(res.k, info.expected_k, info.link)
+    if why:
+        res.warn(why)
 
 
 def _agrees(r: Identification, best: Identification) -> bool:
@@ -264,7 +353,29 @@ def _fmt_window(t0: float | None, t1: float | None) -> str:
     return f"{a}..{b}"
 
 
+def _gate_reason(ch: Channel) -> str | None:
+    """Why the mode/phase gate left no segment (None when the gate is not the reason)."""
+    links = getattr(ch, "link_modes", None)
+    if links is None:
+        return None
+    not_links = getattr(ch, "not_links", {})
+    if not links and not_links:
+        parts = "; ".join(f"{m}: {r}" for m, r in sorted(not_links.items()))
+        return f"not a second-order link of its stick in any mode of the log ({parts})"
+    excluded = getattr(ch, "excluded", [])
+    if excluded:
+        more = f" (and {len(excluded) - 1} more)" if len(excluded) > 1 else ""
+        return f"every segment excluded for cross-coupling: {excluded[0]}{more}"
+    if not ch.valid.any():
+        return (f"no airborne, armed time in {', '.join(links)}, the modes where it is a "
+                "second-order link of its stick")
+    return None
+
+
 def _no_excitation_reason(ch: Channel) -> str:
+    gated = _gate_reason(ch)
+    if gated:
+        return gated
     stick = ch.source.split(";")[0].removeprefix("u: ")
     if ch.armed_fraction == 0.0:
         n = max(round(DEFAULT_WINDOW / ch.dt), 2)
