@@ -38,6 +38,7 @@ from mavid.detect import (
 from mavid.errors import ChannelError, MavidError
 from mavid.identify import Identification, identify
 from mavid.identify.covariance import Z95
+from mavid.identify.segmented import identify_segments
 from mavid.logs.flightlog import FlightLog, LogEvent
 from mavid.model import inertia_ratio, payload_fraction
 
@@ -286,8 +287,16 @@ def identify_side(ch: Channel, lo: float, hi: float, side: str,
     t, u, y = ch.window(*win)
     if t.size < 20:
         return f"too little valid data {side} the drop ({win[0]:.1f}-{win[1]:.1f} s)"
+    name = f"{ch.name} {side} the drop"
+    if method == "default":  # every segment of the side in one joint fit (issue 11)
+        wins = [w for w in (ch.window(max(a, win[0]), min(b, win[1])) for a, b in ch.segments
+                            if min(b, win[1]) - max(a, win[0]) >= MIN_SIDE_SEGMENT)
+                if w[0].size >= 20]
+        res = identify_segments(wins, name=name)[0] if wins else None
+        if res is not None:
+            return res
     try:
-        return identify(t, u, y, method=method, name=f"{ch.name} {side} the drop")
+        return identify(t, u, y, method=method, name=name)
     except MavidError as exc:
         return str(exc)
 

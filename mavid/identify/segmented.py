@@ -45,6 +45,8 @@ VALIDATION_MARGIN = 10.0
 # ... and a segment whose parameters differ significantly disagrees only when that model also
 # predicts it at least this many points worse than the joint model.
 DISAGREE_DEFICIT = 2.0
+# A lone segment is split in two halves of at least this length [s] to earn trust.
+MIN_HALF = 4.0
 # Familywise level of the segment-agreement test (Bonferroni over segments x parameters).
 AGREE_ALPHA = 0.01
 PARAMS = ("T", "zeta", "k")
@@ -128,7 +130,46 @@ def identify_segments(windows: list[Window], *, name: str = "data", input_hold: 
     if jf is None:
         return None, ev
     res = _result(data, jf, loo, [ev[i] for i in used], ev, windows, used)
+    if len(used) == 1:
+        _split_half(res, windows[used[0]], input_hold, max_delay, name)
     return res, ev
+
+
+def _split_half(res: Identification, w: Window, hold: str, max_delay: float | None,
+                name: str) -> None:
+    """A lone segment earns trust on its own halves: each half fitted alone must agree with
+    the other (within the intervals) and the model of one must predict the other."""
+    from mavid.identify import identify
+
+    t, u, y = w
+    mid = t.size // 2
+    halves = [(t[:mid], u[:mid], y[:mid]), (t[mid:], u[mid:], y[mid:])]
+    if min(h[0].size for h in halves) < 20 or t[mid - 1] - t[0] < MIN_HALF:
+        res.warn("one excitation segment only, too short to split: trust cannot be earned on "
+                 "data the fit did not see")
+        return
+    evs = []
+    for h in halves:
+        try:
+            with np.errstate(all="ignore"):
+                r = identify(*h, input_hold=hold, name=name)
+        except (MavidError, ValueError, ArithmeticError, np.linalg.LinAlgError):
+            r = None
+        if r is None or not (r.T > 0 and math.isfinite(r.fit_percent)):
+            res.warn("one excitation segment only, and a half of it cannot be identified "
+                     "alone: trust cannot be earned")
+            return
+        evs.append(SegmentEvidence(float(h[0][0]), float(h[0][-1]), own=r, used=True))
+    with np.errstate(all="ignore"):
+        jf, _ = _fit_with_evidence([_problem(h, hold) for h in halves], evs, max_delay)
+    if jf is None or not all(e.agrees for e in evs) or any(
+            not e.validation_fit_percent >= e.joint_fit_percent - VALIDATION_MARGIN
+            for e in evs):
+        v = ", ".join(f"{e.validation_fit_percent:.0f} %" for e in evs)
+        res.warn("one excitation segment only, and its halves disagree or do not predict "
+                 f"each other (predicted at {v}; max |z| "
+                 f"{max(e.z for e in evs):.1f})")
+    res.validation_fit_percent = float(np.mean([e.validation_fit_percent for e in evs]))
 
 
 def _problem(w: Window, hold: str) -> tuple[Problem, np.ndarray, float, float]:
