@@ -70,15 +70,16 @@ class SegmentEvidence:
     used: bool = False
 
     def to_dict(self) -> dict:
-        d: dict = {"t0": self.t0, "t1": self.t1, "used": self.used, "agrees": self.agrees}
+        d: dict = {"t0": self.t0, "t1": self.t1, "used": bool(self.used),
+                   "agrees": bool(self.agrees)}
         if self.own is not None:
             d.update(T=self.own.T, zeta=self.own.zeta, k=self.own.k, delay=self.own.delay,
                      fit_percent=self.own.fit_percent, T_ci=list(self.own.T_ci),
                      zeta_ci=list(self.own.zeta_ci), k_ci=list(self.own.k_ci))
         else:
             d["error"] = self.error
-        d["validation_fit_percent"] = self.validation_fit_percent
-        d["z"] = self.z
+        d["validation_fit_percent"] = float(self.validation_fit_percent)
+        d["z"] = float(self.z)
         return d
 
 
@@ -289,8 +290,9 @@ def _result(data: list, jf: JointFit, loo: list[JointFit], evs: list[SegmentEvid
             ) -> Identification:
     """The channel's Identification from the joint fit: pooled fit % over the segments,
     the combined intervals, validation and agreement."""
-    T, zeta, k, delay = jf.params()
+    T, zeta, k, delay = (float(v) for v in jf.params())
     cis, notes, parts = _intervals(jf, loo)
+    cis = {a: (float(lo), float(hi)) for a, (lo, hi) in cis.items()}
     ts, ys, yms, us, biases = [], [], [], [], []
     num = den = 0.0
     sep = np.array([np.nan])
