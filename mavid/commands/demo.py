@@ -2,7 +2,8 @@
 
 Flies the bundled payload-drop scenario in the SITL (lockstep, no sockets), records the .tlog a
 ground station would have, identifies every channel, reports the payload drop beside the SITL's
-ground truth, and writes the plots and a JSON report into --out (default ./mavid-demo/).
+ground truth, and writes the plots, a JSON report and a self-contained HTML report (open
+report.html in a browser) into --out (default ./mavid-demo/).
 """
 
 from __future__ import annotations
@@ -23,17 +24,20 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=int, default=0, help="pilot/noise seed (default 0)")
     parser.add_argument("--silent", action="store_true",
                         help="no drop event in the log: the drop must be detected")
-    parser.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
+    parser.add_argument("--no-plots", action="store_true",
+                        help="skip the PNG figures and the HTML report")
 
 
 def run(args: argparse.Namespace) -> int:
     import sitl
     from mavid.analysis import add_section, analyze_log
+    from mavid.cli_checks import seed
     from mavid.commands.analyze import print_table
     from mavid.console import console
     from mavid.drop_render import drop_table, readings
     from mavid.errors import DataError
 
+    seed(args.seed)
     out = Path(args.out)
     try:
         out.mkdir(parents=True, exist_ok=True)
@@ -67,8 +71,7 @@ def run(args: argparse.Namespace) -> int:
         if true_t is not None:
             con.print(f"drop time: {drop['t']:.2f} s ({drop['source']}); SITL truth "
                       f"{true_t:.2f} s (error {drop['t'] - true_t:+.2f} s)")
-    (out / "report.json").write_text(json.dumps(report.to_dict(), indent=2, allow_nan=False),
-                                     encoding="utf-8")
+    (out / "report.json").write_text(stable_json(report.to_dict()), encoding="utf-8")
     written = [out / "report.json"]
     from mavid.frequency.outputs import write_outputs  # responses, before/after, retune
 
@@ -76,6 +79,10 @@ def run(args: argparse.Namespace) -> int:
     for line in freq_lines:
         con.print(line, markup=False, highlight=False)
     written.extend(freq_files)
+    for f in freq_files:
+        if Path(f).suffix == ".json":
+            Path(f).write_text(stable_json(json.loads(Path(f).read_text(encoding="utf-8"))),
+                               encoding="utf-8")
     if not args.no_plots:
         from mavid.plots import save_analysis_plot
 
@@ -86,6 +93,26 @@ def run(args: argparse.Namespace) -> int:
 
             save_drop_plot(analysis, chans, out / "drop.png")
             written.append(out / "drop.png")
+        from mavid.html_report import analysis_html
+
+        (out / "report.html").write_text(analysis_html(report), encoding="utf-8")
+        written.append(out / "report.html")
     con.print("written: " + ", ".join(str(p) for p in written)
               + f"  ({time.perf_counter() - t_all:.1f} s in all)")
     return 0
+
+
+def _rounded(obj, digits: int = 10):
+    if isinstance(obj, float):
+        return float(f"{obj:.{digits}g}")
+    if isinstance(obj, dict):
+        return {k: _rounded(v, digits) for k, v in obj.items()}
+    if isinstance(obj, list):
+        return [_rounded(v, digits) for v in obj]
+    return obj
+
+
+def stable_json(obj) -> str:
+    """JSON with floats to 10 significant digits: the committed demo outputs stay the same
+    whether the C kernel or the numpy path (last-bit differences) produced them."""
+    return json.dumps(_rounded(obj), indent=2, allow_nan=False)

@@ -53,6 +53,9 @@ class Identification:
     segments: list[dict] | None = None
     # How the intervals were made (model and jackknife half-widths), for benchmarks
     interval_parts: dict | None = field(default=None, repr=False)
+    # parameters held at a set value, not estimated (paper: k = 1, no delay, no bias); their
+    # intervals are that value and say nothing about the fit
+    fixed: tuple[str, ...] = ()
     # Not serialised: the model response over the interval, for plots.
     t: np.ndarray | None = field(default=None, repr=False)
     y: np.ndarray | None = field(default=None, repr=False)
@@ -96,6 +99,7 @@ class Identification:
             "initial_state": self.initial_state,
             "noise_model": self.noise_model,
             "validation_fit_percent": f(self.validation_fit_percent),
+            "fixed": list(self.fixed),
             "trustworthy": bool(self.trustworthy),
             "warnings": list(self.warnings),
             **({"segment_fits": [{k: ci(v) if k.endswith("_ci") else

@@ -50,6 +50,8 @@ from mavid.logs.events import text_of
 from mavid.logs.vehicle import MAV_AUTOPILOT_INVALID, is_vehicle_heartbeat
 
 Sample = tuple[str, float, float, float]  # channel, t [s], u, y
+#: Stick messages a ground station aims at the vehicle (mavid.live.provenance lets them in).
+STICK_MESSAGES = ("MANUAL_CONTROL", "RC_CHANNELS_OVERRIDE")
 
 
 @dataclass
@@ -92,7 +94,7 @@ class LiveExtractor:
         # "stick:<axis>", response names, "vn", "ve", "yaw", "armed"
         self.buf: dict[str, Buffer] = {}
         self.mc_sender: int | None = None
-        self.mc_z: list[float] = []
+        self.mc_z_min = math.inf  # lowest used MANUAL_CONTROL.z (its range, O(1) memory)
 
     # -- the vehicle rule and its clock -----------------------------------------------------
     def vehicle(self, msg) -> bool:
@@ -144,7 +146,7 @@ class LiveExtractor:
             if msg.autopilot != MAV_AUTOPILOT_INVALID:  # not a camera etc. of the same system
                 self._record("armed", t, float(armed_of(msg.base_mode)), "HEARTBEAT.base_mode")
             return []
-        if typ in RC_MESSAGES or typ == "MANUAL_CONTROL":
+        if typ in RC_MESSAGES or typ in STICK_MESSAGES:
             self._sticks(msg, typ, t)
             return []
         if typ == "ATTITUDE":
@@ -163,15 +165,16 @@ class LiveExtractor:
 
     def _take(self, signal: str, typ: str) -> bool:
         """Whether `typ` feeds `signal`: the pinned or first source; RC_CHANNELS supersedes
-        RC_CHANNELS_RAW and MANUAL_CONTROL (the pilot's own stick) supersedes RC unless
-        pinned."""
+        RC_CHANNELS_RAW, a GCS's RC_CHANNELS_OVERRIDE supersedes RC and MANUAL_CONTROL (the
+        pilot's own stick) supersedes both, unless pinned."""
         cur = self.src.get(signal)
         if cur is None or cur == typ:
             self.src[signal] = typ
             return True
         if signal in self.pinned:
             return False
-        rank = {"RC_CHANNELS_RAW": 0, "RC_CHANNELS": 1, "MANUAL_CONTROL": 2}
+        rank = {"RC_CHANNELS_RAW": 0, "RC_CHANNELS": 1, "RC_CHANNELS_OVERRIDE": 2,
+                "MANUAL_CONTROL": 3}
         if signal == "stick" and rank.get(typ, -1) > rank.get(cur, -1):
             self.src[signal] = typ
             for axis in AXES:
@@ -188,9 +191,11 @@ class LiveExtractor:
         if not self._take("stick", typ):
             return
         if typ == "MANUAL_CONTROL":
-            self.mc_z.append(float(msg.z))
+            if abs(msg.z) <= 1000:
+                self.mc_z_min = min(self.mc_z_min, float(msg.z))
+            seen = [self.mc_z_min] if math.isfinite(self.mc_z_min) else []
             sticks = manual_control_sticks(msg.x, msg.y, msg.z, msg.r,
-                                           manual_control_z_range(self.mc_z))
+                                           manual_control_z_range(seen))
             values = {axis: (float(v), label) for axis, (v, label) in sticks.items()}
         else:
             values = {}
@@ -198,9 +203,10 @@ class LiveExtractor:
                 ch, _ = rc_stick_channel(axis, self.params, self.vehicle_type)
                 f = f"chan{ch}_raw"
                 raw = getattr(msg, f, None)
-                if raw is not None:
-                    values[axis] = (float(rc_stick(raw, ch, axis, self.params)),
-                                    f"{typ}.{f} (RC{ch})")
+                if raw is None or (typ == "RC_CHANNELS_OVERRIDE" and raw in (0, 65535)):
+                    continue  # 0 / UINT16_MAX: this channel is not overridden
+                values[axis] = (float(rc_stick(raw, ch, axis, self.params)),
+                                f"{typ}.{f} (RC{ch})")
         for axis, (u, label) in values.items():
             if math.isfinite(u):
                 self.sticks[axis] = u
@@ -236,6 +242,11 @@ class LiveExtractor:
                 fwd, right = heading_rotation(vn, ve, self.yaw)
                 ys["vx"], ys["vy"] = float(fwd), float(right)
         return ys
+
+    def stick_source(self, axis: str) -> str | None:
+        """Where the axis' stick comes from now ("RC_CHANNELS.chan1_raw (RC1)", ...)."""
+        b = self.buf.get(f"stick:{axis}")
+        return None if b is None else b.source
 
     # -- read-outs --------------------------------------------------------------------------
     def series(self, name: str) -> tuple[Series, Series] | None:

@@ -72,5 +72,5 @@ def replay(path: str | Path, *, log_clock: bool = False, sources: dict[str, str]
         clock = LogClock(log if log is not None else load(path))
     session = LiveSession(detect=detect, extractor=LiveExtractor(clock=clock, sources=sources))
     for msg in tlog_messages(path):
-        session.handle(msg)
+        session.handle(msg, wall=msg._timestamp)  # the recorded arrival: reboots are judged on it
     return session

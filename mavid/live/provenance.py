@@ -25,10 +25,10 @@ from dataclasses import dataclass
 from pymavlink.dialects.v20 import ardupilotmega as mav
 
 from mavid.drop import is_release
+from mavid.logs.events import mav_cmd_names, text_of
 from mavid.logs.flightlog import LogEvent
+from mavid.logs.vehicle import is_vehicle_heartbeat
 
-MAV_AUTOPILOT_INVALID = 8
-MAV_TYPE_GCS = 6
 MAV_RESULT_ACCEPTED = 0
 VEHICLE, FOR_VEHICLE, IGNORED = "vehicle", "for_vehicle", "ignored"
 #: Messages whose target system is in a field other than target_system.
@@ -91,7 +91,7 @@ class Provenance:
         return tk
 
     def _heartbeat(self, msg, tk: Talker) -> None:
-        autopilot = msg.autopilot != MAV_AUTOPILOT_INVALID and msg.type != MAV_TYPE_GCS
+        autopilot = bool(is_vehicle_heartbeat(msg.autopilot, msg.type))
         if autopilot and self.sysid is None:
             self.sysid = tk.sysid
         if autopilot and tk.sysid == self.sysid and self.compid is None:
@@ -140,18 +140,19 @@ class Provenance:
         return f"vehicle {self.sysid}/{self.compid}" + (f"; also {rest}" if rest else "")
 
 
-def as_event(msg, t: float) -> LogEvent | None:
-    """A live message as the LogEvent mavid.drop.is_release judges (commands, acks, texts)."""
+def message_event(msg, t: float = math.nan) -> LogEvent | None:
+    """A release-relevant message as the LogEvent a tlog gives (mavid.logs.telemetry), so one
+    rule (mavid.drop.is_release) reads both."""
     typ = msg.get_type()
-    if typ in ("COMMAND_LONG", "COMMAND_INT"):
-        data = {"command": msg.command, "param1": msg.param1, "param2": msg.param2}
-        return LogEvent(t, "command", "", data)
-    if typ == "COMMAND_ACK":
-        return LogEvent(t, "command_ack", "", {"command": msg.command, "result": msg.result})
-    if typ == "STATUSTEXT":
-        text = msg.text.rstrip("\x00") if isinstance(msg.text, str) else ""
-        return LogEvent(t, "statustext", text)
-    return None
+    kind = {"COMMAND_LONG": "command", "COMMAND_INT": "command", "COMMAND_ACK": "command_ack",
+            "STATUSTEXT": "statustext"}.get(typ)
+    if kind is None:
+        return None
+    if kind == "statustext":
+        return LogEvent(t, kind, text_of(msg.text), {"severity": int(msg.severity)})
+    data = {k: v for k, v in msg.to_dict().items() if isinstance(v, int | float)}
+    data["srcsys"] = msg.get_srcSystem()
+    return LogEvent(t, kind, mav_cmd_names().get(int(msg.command), str(msg.command)), data)
 
 
 @dataclass
@@ -173,7 +174,7 @@ class ReleaseRule:
         """A release decided by this message (t: the vehicle's latest boot time [s])."""
         if verdict == IGNORED or not math.isfinite(t):
             return None
-        ev = as_event(msg, t)
+        ev = message_event(msg, t)
         if ev is None:
             return None
         if self.pending is not None and t - self.pending[0] > ACK_WINDOW:
