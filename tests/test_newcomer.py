@@ -240,8 +240,11 @@ def test_html_report_in_chromium(demo_report, tmp_path):
     page = tmp_path / "report.html"
     page.write_text(analysis_html(demo_report), encoding="utf-8")
     text = page.read_text()
-    assert "src='data:image/png;base64," in text and "http" not in text.replace(
-        "http-equiv", "")  # self-contained
+    assert "src='data:image/png;base64," in text
+    # self-contained: no external reference once the embedded images are taken out (base64
+    # payloads may spell "http" by chance)
+    bare = re.sub(r"data:image/png;base64,[A-Za-z0-9+/=]+", "", text)
+    assert not re.search(r"(src|href)\s*=\s*['\"]?(https?:)?//|url\(\s*['\"]?https?:", bare)
     browser = shutil.which("chromium") or shutil.which("chromium-browser")
     if browser is None:
         pytest.skip("chromium not installed (scripts/install-test-tools.sh installs it)")
