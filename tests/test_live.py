@@ -149,7 +149,9 @@ def test_messages_from_other_systems_are_ignored_and_tlog_records_are_framed():
 
 
 def test_live_detects_a_silent_drop_of_a_realtime_sitl(tmp_path):
-    lines, truth, _ = run_live_against_sitl(tmp_path, event=False)
+    # 36 s flown after the release: the online alarm needs several excited seconds on each
+    # side, and a real-time link under load loses some of them
+    lines, truth, _ = run_live_against_sitl(tmp_path, event=False, duration=56.0)
     drops = [x for x in lines if x.get("event") == "drop"]
     fin = lines[-1]
     assert drops, ("no drop detected", {k: fin.get(k) for k in ("messages", "reboots",
