@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from mavid.channels import Channel, default_channels, extract_channels, log_span
+from mavid.drop.events import find_drop_event
 from mavid.errors import ChannelError, MavidError
 from mavid.identify import Identification, identify
 from mavid.identify.segmented import identify_segments
@@ -184,7 +185,10 @@ def analyze_log(path: str | Path, *, channels: list[str] | None = None, t0: floa
     names = list(channels) if channels else list(default_channels(log))
     chans = extract_channels(log, names)
     t_chan = time.perf_counter() - tic - t_load
-    results = [identify_channel(name, chans[name], t0=t0, t1=t1, method=method)
+    # a logged release splits the flight: one joint fit must not mix the two vehicles
+    ev = find_drop_event(log) if drop else None
+    split = None if ev is None else ev.t
+    results = [identify_channel(name, chans[name], t0=t0, t1=t1, method=method, split=split)
                for name in names]
     t_id = time.perf_counter() - tic - t_load - t_chan
     report = AnalysisReport(str(path), log.format, log_duration(log), log, results, method,
@@ -216,8 +220,11 @@ def attach_drop(report: AnalysisReport, chans: dict | None = None,
 
 
 def identify_channel(name: str, ch: Channel | ChannelError, *, t0: float | None = None,
-                     t1: float | None = None, method: str = "default") -> ChannelResult:
-    """Identify one channel on its segments (or on [t0, t1]) and keep the best result."""
+                     t1: float | None = None, method: str = "default",
+                     split: float | None = None) -> ChannelResult:
+    """Identify one channel on its segments (or on [t0, t1]) and keep the best result;
+    `split` [s, channel time] is a known payload release: the joint fit then takes the
+    segments of one side only (the drop report fits both)."""
     if isinstance(ch, ChannelError):
         return ChannelResult(name, error=f"not identifiable: {ch}")
     out = ChannelResult(name, channel=ch, warnings=list(ch.warnings))
@@ -268,7 +275,7 @@ def identify_channel(name: str, ch: Channel | ChannelError, *, t0: float | None 
                      f"{'the only segment' if n == 1 else f'all {n} segments'} ({why})")
         return out
     if method == "default":
-        _joint(out, ch, order, wins)
+        _joint(out, ch, order, wins, split)
         if out.result is not None:
             return out
     trusted = [r for r in ok if r.trustworthy]
@@ -280,22 +287,36 @@ def identify_channel(name: str, ch: Channel | ChannelError, *, t0: float | None 
     return out
 
 
-def _joint(out: ChannelResult, ch: Channel, segs: list, wins: list) -> None:
+def _side_of(seg: tuple[float, float], split: float | None) -> str:
+    """'' without a split, else which side of the release the segment lies on."""
+    if split is None:
+        return ""
+    return "before" if seg[1] <= split else "after" if seg[0] >= split else "across"
+
+
+def _joint(out: ChannelResult, ch: Channel, segs: list, wins: list,
+           split: float | None = None) -> None:
     """The channel's model from all its identified segments flown in one mode at once
     (common T, zeta, k, delay; each segment its own trim and initial state), with
     leave-one-segment-out validation and the segments' agreement (mavid.identify.segmented).
     With segments in several modes (different links, different k) the mode with the most
-    identified segments is fitted; the others are named in a warning."""
+    identified segments is fitted; the others are named in a warning. Likewise with a
+    known release (`split`): the side with more segments (before on a tie); segments
+    across it are left out."""
     infos = getattr(ch, "segment_info", {})
     own = [r if isinstance(r, Identification) else None for _, r in out.segment_results]
     groups: dict[str, list[int]] = {}
+    sides: dict[str, str] = {}
     for i, seg in enumerate(segs):
-        if own[i] is not None:
+        side = _side_of(seg, split)
+        if own[i] is not None and side != "across":
             info = infos.get(seg)
-            groups.setdefault(info.mode if info is not None else "", []).append(i)
+            m = info.mode if info is not None else ""
+            groups.setdefault(m + side, []).append(i)
+            sides[m + side] = side
     if not groups:
         return
-    mode = max(groups, key=lambda m: len(groups[m]))
+    mode = max(groups, key=lambda m: (len(groups[m]), sides[m] != "after"))
     idx = groups[mode]
     try:
         with np.errstate(all="ignore"):
@@ -305,10 +326,18 @@ def _joint(out: ChannelResult, ch: Channel, segs: list, wins: list) -> None:
         return
     if res is None:
         return
-    others = sorted(m for m in groups if m != mode)
+    if split is not None:
+        left = sum(1 for i, seg in enumerate(segs) if own[i] is not None and i not in idx)
+        if left:
+            res.warn(f"{left} segment(s) not {sides[mode]} the payload release at {split:.2f} s "
+                     f"left out of the joint fit (the drop report fits each side)",
+                     untrustworthy=False)
+        mode = mode[: -len(sides[mode])]
+    others = sorted({m[: len(m) - len(sides[m])] for m in groups} - {mode})
     if others:
-        res.warn(f"{sum(len(groups[m]) for m in others)} segment(s) flown in "
-                 f"{', '.join(others)} left out of the joint {mode} fit", untrustworthy=False)
+        res.warn(f"{sum(len(v) for m, v in groups.items() if m[: len(m) - len(sides[m])] != mode)}"
+                 f" segment(s) flown in {', '.join(others)} left out of the joint {mode} fit",
+                 untrustworthy=False)
     out.segment = infos.get(segs[idx[0]])
     _check_gain(res, out.segment)
     out.result = res

@@ -201,3 +201,18 @@ def test_sitl_recorded_flight_matches_its_truth(capsys, tmp_path):
         assert c["T"] == pytest.approx(t["T"], rel=0.1), ours
         assert c["zeta"] == pytest.approx(t["zeta"], abs=0.1), ours
         assert c["k"] == pytest.approx(t["k"] * scale, rel=0.1), ours
+
+
+def test_a_logged_release_splits_the_joint_fit():
+    """The demo flight releases its payload at 90 s (DO_GRIPPER in the log): each channel's
+    joint fit takes segments of one side only, so it matches one vehicle, not a blend."""
+    demo = Path(__file__).resolve().parents[1] / "mavid-demo" / "payload-drop.tlog"
+    truth = json.loads(demo.with_name(demo.name + ".truth.json").read_text())
+    rep = analyze_log(demo, channels=["altitude", "vx"], frequency=False)
+    t_drop = truth["drop"]["time"]
+    for d in rep.to_dict()["channels"]:
+        assert d["t_end"] <= t_drop or d["t_start"] >= t_drop, (d["name"], d["t_start"])
+        side = "before" if d["t_end"] <= t_drop else "after"
+        tc = truth["channels"]["altitude" if d["name"] == "altitude" else "forward"][side]
+        assert abs(d["T"] / tc["T"] - 1) < 0.05, (d["name"], d["T"], tc["T"])
+        assert any("payload release" in w for w in d["warnings"]), d["warnings"]
