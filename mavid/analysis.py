@@ -305,19 +305,21 @@ def _joint(out: ChannelResult, ch: Channel, segs: list, wins: list,
     across it are left out."""
     infos = getattr(ch, "segment_info", {})
     own = [r if isinstance(r, Identification) else None for _, r in out.segment_results]
-    groups: dict[str, list[int]] = {}
-    sides: dict[str, str] = {}
+    groups: dict[tuple[str, str], list[int]] = {}  # (mode, side of the release) -> segments
+    across = 0
     for i, seg in enumerate(segs):
+        if own[i] is None:
+            continue
         side = _side_of(seg, split)
-        if own[i] is not None and side != "across":
-            info = infos.get(seg)
-            m = info.mode if info is not None else ""
-            groups.setdefault(m + side, []).append(i)
-            sides[m + side] = side
+        if side == "across":
+            across += 1
+            continue
+        info = infos.get(seg)
+        groups.setdefault((info.mode if info is not None else "", side), []).append(i)
     if not groups:
         return
-    mode = max(groups, key=lambda m: (len(groups[m]), sides[m] != "after"))
-    idx = groups[mode]
+    mode, side = max(groups, key=lambda g: (len(groups[g]), g[1] != "after"))
+    idx = groups[(mode, side)]
     try:
         with np.errstate(all="ignore"):
             res, ev = identify_segments([wins[i] for i in idx], name=out.name,
@@ -326,17 +328,15 @@ def _joint(out: ChannelResult, ch: Channel, segs: list, wins: list,
         return
     if res is None:
         return
-    if split is not None:
-        left = sum(1 for i, seg in enumerate(segs) if own[i] is not None and i not in idx)
-        if left:
-            res.warn(f"{left} segment(s) not {sides[mode]} the payload release at {split:.2f} s "
-                     f"left out of the joint fit (the drop report fits each side)",
-                     untrustworthy=False)
-        mode = mode[: -len(sides[mode])]
-    others = sorted({m[: len(m) - len(sides[m])] for m in groups} - {mode})
+    other_side = across + sum(len(v) for (m, s), v in groups.items() if m == mode and s != side)
+    if other_side:
+        res.warn(f"{other_side} segment(s) not {side} the payload release at {split:.2f} s "
+                 f"left out of the joint fit (the drop report fits each side)",
+                 untrustworthy=False)
+    others = sorted({m for m, _ in groups} - {mode})
     if others:
-        res.warn(f"{sum(len(v) for m, v in groups.items() if m[: len(m) - len(sides[m])] != mode)}"
-                 f" segment(s) flown in {', '.join(others)} left out of the joint {mode} fit",
+        n = sum(len(v) for (m, _), v in groups.items() if m != mode)
+        res.warn(f"{n} segment(s) flown in {', '.join(others)} left out of the joint {mode} fit",
                  untrustworthy=False)
     out.segment = infos.get(segs[idx[0]])
     _check_gain(res, out.segment)
