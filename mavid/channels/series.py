@@ -90,6 +90,7 @@ class Channel:
     link_modes: list[str] | None = None
     not_links: dict[str, str] = field(default_factory=dict)
     context: object = None
+    segment_rules: dict = field(default_factory=dict)  # find_segments keywords used (gate)
 
     @property
     def units(self) -> dict[str, str]:

@@ -28,10 +28,18 @@ from mavid.logs.flightlog import FlightLog
 from mavid.modes.links import STICK_OF, Link, link_for
 from mavid.modes.phases import Phases, flight_phases
 from mavid.modes.timeline import ModeTimeline, mode_timeline
-from mavid.segments import DEFAULT_MIN_LENGTH, DEFAULT_THRESHOLD, find_segments, rolling_std
+from mavid.modes.timescale import segment_rules
+from mavid.segments import (
+    DEFAULT_MIN_LENGTH,
+    DEFAULT_THRESHOLD,
+    DEFAULT_WINDOW,
+    find_segments,
+    rolling_std,
+)
 
 COUPLING = 1.0  # another stick moving this much (std ratio) excludes a segment
 CORE_WINDOW = 0.5  # s: rolling-std window that finds where the own stick moves in a segment
+# (at the default 2 s segment window; scaled with the channel's window)
 COUPLERS = {"roll": ("pitch", "yaw"), "pitch": ("roll", "yaw"), "yaw": ("roll", "pitch"),
             "throttle": ("roll", "pitch", "yaw")}
 
@@ -120,7 +128,9 @@ def gate_channel(ch, ctx: Context, params: dict, sticks: dict[str, tuple], *,
         if lost_air > 0.005:
             ch.warnings.append(f"{100 * lost_air:.0f} % of the data left out: on the ground or "
                                f"in a takeoff/landing transient ({ctx.phases.source})")
-    kw = segment_kw or {}
+    # the channel's own time scale (mavid.modes.timescale), then the caller's overrides
+    kw = {**segment_rules(ch.name, ch.dt), **(segment_kw or {})}
+    ch.segment_rules = kw
     segs = find_segments(ch.t, ch.u, ch.valid, **kw)
     ch.segments, ch.segment_info, ch.excluded = [], {}, []
     own = STICK_OF.get(ch.name)
@@ -146,7 +156,8 @@ def _uncoupled(ch, seg: tuple[float, float], others: dict[str, np.ndarray], own:
     m = (ch.t >= seg[0]) & (ch.t <= seg[1])
     t = ch.t[m]
     # the own stick's manoeuvre: first to last sample where it moves (CORE_WINDOW rolling std)
-    act = np.flatnonzero(rolling_std(ch.u[m], max(round(CORE_WINDOW / ch.dt), 2)) > thr)
+    core_window = CORE_WINDOW * kw.get("window", DEFAULT_WINDOW) / DEFAULT_WINDOW
+    act = np.flatnonzero(rolling_std(ch.u[m], max(round(core_window / ch.dt), 2)) > thr)
     if act.size == 0 or not others:
         return seg, ""
     core0, core1 = t[act[0]], t[act[-1]]
