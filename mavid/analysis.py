@@ -30,6 +30,7 @@ from mavid.identify import Identification, identify
 from mavid.identify.segmented import identify_segments
 from mavid.jsonsafe import json_safe
 from mavid.logs import FlightLog, load
+from mavid.resolution import bound_fast
 from mavid.segments import (
     DEFAULT_MIN_LENGTH,
     DEFAULT_THRESHOLD,
@@ -358,6 +359,9 @@ def _joint(out: ChannelResult, ch: Channel, segs: list, wins: list,
         res.warn(f"{n} segment(s) flown in {', '.join(others)} left out of the joint {mode} fit",
                  untrustworthy=False)
     out.segment = infos.get(segs[idx[0]])
+    # T below what the samples resolve: T_upper, k/delay on their own evidence
+    # (every identified segment of the group: a fit that ran away on T is no verdict on k)
+    bound_fast(res, [wins[i] for i in idx])
     _check_gain(res, out.segment)
     out.result = res
     for _, r in out.segment_results:  # a lone segment's own checks earn it no trust
@@ -414,8 +418,11 @@ def _no_excitation_reason(ch: Channel) -> str:
     if gated:
         return gated
     stick = ch.source.u
+    rules = getattr(ch, "segment_rules", None) or {}  # the channel's time scale (gate)
+    window = rules.get("window", DEFAULT_WINDOW)
+    min_length = rules.get("min_length", DEFAULT_MIN_LENGTH)
     if ch.armed_fraction == 0.0:
-        n = max(round(DEFAULT_WINDOW / ch.dt), 2)
+        n = max(round(window / ch.dt), 2)
         peak = float(np.max(rolling_std(ch.u, n)))
         moved = ("no stick excitation either" if peak <= DEFAULT_THRESHOLD else
                  f"the stick moves (rolling std up to {peak:.3f})")
@@ -423,12 +430,12 @@ def _no_excitation_reason(ch: Channel) -> str:
                 f"overlap; {moved} ({stick} spans {ch.u.min():+.2f}..{ch.u.max():+.2f})")
     if not ch.valid.any():
         return "stick and response never have valid data at the same time"
-    n = max(round(DEFAULT_WINDOW / ch.dt), 2)
+    n = max(round(window / ch.dt), 2)
     peak = float(np.max(rolling_std(ch.u, n, ch.valid)[ch.valid]))
     u = ch.u[ch.valid]
     if peak <= DEFAULT_THRESHOLD:
         return (f"no stick excitation: the stick ({stick}) spans {u.min():+.2f}..{u.max():+.2f} "
-                f"and its {DEFAULT_WINDOW:g} s rolling std peaks at {peak:.3f} "
+                f"and its {window:g} s rolling std peaks at {peak:.3f} "
                 f"(> {DEFAULT_THRESHOLD:g} needed)")
     return (f"the stick ({stick}) moves (rolling std up to {peak:.3f}) but never for the "
-            f"{DEFAULT_MIN_LENGTH:g} s of valid data a segment needs")
+            f"{min_length:g} s of valid data a segment needs")

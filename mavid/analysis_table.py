@@ -34,7 +34,8 @@ def status(r: dict) -> str:
     """'ok', 'ok, 1 warning', 'untrustworthy, 3 warnings', 'not identifiable'."""
     if "error" in r:
         return "not identifiable"
-    s = "ok" if r["trustworthy"] else "untrustworthy"
+    s = ("ok" if r["trustworthy"] else f"{', '.join(r['trusted'])} trusted" if r.get("trusted")
+         else "untrustworthy")
     return f"{s}, {plural(len(r['warnings']), 'warning')}" if r["warnings"] else s
 
 
@@ -52,7 +53,8 @@ def rows(d: dict) -> list[dict]:
         fixed = set(c.get("fixed", []))
         out.append({
             "channel": c["name"],
-            "T [s]": num(c["T"]),
+            # T below what the samples resolve: its bound, never a value (mavid.resolution)
+            "T [s]": f"<{num(c['T_upper'])}" if c.get("T_upper") is not None else num(c["T"]),
             "ζ": num(c["zeta"]),
             "k": num(c["k"]) + (f" {unit}" if unit else "") + (" (fixed)" if "k" in fixed
                                                                else ""),
@@ -68,6 +70,7 @@ def rows(d: dict) -> list[dict]:
             "segments": f"{seg.get('agree', 0)}/{seg.get('identified', 0)}/{seg.get('found', 0)}",
             "status": "ok" if c["trustworthy"] else "untrustworthy",
             "trustworthy": c["trustworthy"],
+            "trusted": [] if c["trustworthy"] else list(c.get("trusted_parameters") or []),
             "warnings": list(c["warnings"]),
         })
     return out

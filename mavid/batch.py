@@ -28,7 +28,8 @@ COLUMNS = ("file", "sha256", "vehicle", "vehicle_uid", "sysid", "vehicle_type", 
            "duration", "channel", "phase",
            "T", "T_lo", "T_hi", "zeta", "zeta_lo", "zeta_hi", "k", "k_lo", "k_hi", "delay",
            "bias", "fit_percent", "t_start", "t_end", "drop_t", "drop_source", "shift_T",
-           "shift_zeta", "shift_k", "significant", "trustworthy", "freq_check", "freq_share",
+           "shift_zeta", "shift_k", "significant", "trustworthy", "T_upper", "trusted",
+           "freq_check", "freq_share",
            "freq_points", "freq_band_lo", "freq_band_hi", "error")
 
 
@@ -114,7 +115,9 @@ def rows_for(path: str, digest: str, report: dict) -> list[dict]:
             continue
         row.update(_params(ch))
         row.update(fit_percent=ch.get("fit_percent"), t_start=ch.get("t_start"),
-                   t_end=ch.get("t_end"), trustworthy=ch.get("trustworthy"))
+                   t_end=ch.get("t_end"), trustworthy=ch.get("trustworthy"),
+                   T_upper=ch.get("T_upper"),  # T below the sampling: blank T, this bound
+                   trusted=" ".join(ch.get("trusted_parameters") or []))
         row.update(_frequency_check(ch))
         if drop:
             row.update(drop_t=drop.get("t"), drop_source=drop.get("source"))

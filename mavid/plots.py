@@ -54,9 +54,13 @@ def _channel_axes(ax, cr: ChannelResult) -> None:
     if res is not None and res.t is not None:
         ax.plot(res.t, res.y, color="tab:blue", lw=1.0, label="y (segment)")
         ax.plot(res.t, res.y_model, color="tab:orange", lw=1.3, ls="--", label="y model")
-        title = (f"{cr.name}: T={num(res.T)} s  ζ={num(res.zeta)}  k={num(res.k)} "
+        tz = (f"T<{num(res.T_upper)} s" if res.T_upper is not None  # T not resolved
+              else f"T={num(res.T)} s  ζ={num(res.zeta)}")
+        title = (f"{cr.name}: {tz}  k={num(res.k)} "
                  f"{ch.y_unit}/stick  delay={res.delay:.3f} s  fit={res.fit_percent:.0f} %")
-        if not res.trustworthy:
+        if res.trusted_parameters and not res.trustworthy:
+            title += f"  ({', '.join(res.trusted_parameters)} trusted)"
+        elif not res.trustworthy:
             title += "  (untrustworthy)"
     else:
         title = f"{cr.name}: {cr.error or 'not identified'}"

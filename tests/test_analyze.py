@@ -45,7 +45,11 @@ def check_report(d: dict, path: Path) -> None:
             assert len(c["error"]) > len("not identifiable: ") + 10
         else:
             assert all(k in c for k in REQUIRED), c
-            assert c["T"] is not None and c["T"] > 0
+            if c["T"] is None:  # T below what the samples resolve: its bound instead
+                assert c["T_upper"] > 0 and c["T_ci"] == [0.0, c["T_upper"]]
+                assert c["zeta"] is None and not c["trustworthy"]
+            else:
+                assert c["T"] > 0 and c["T_upper"] is None
             assert c["t_start"] < c["t_end"]
             assert c["n_samples"] >= 20
 

@@ -71,9 +71,13 @@ def channel_rows(log: str, d: dict) -> list[dict]:
     for c in d.get("channels", []):
         why = c.get("error") or next(
             (w for w in c.get("warnings", []) if not any(n in w for n in INFO_NOTES)), "")
+        trusted = list(c.get("trusted_parameters") or [])
+        if trusted and not c.get("trustworthy"):  # T bounded, k on its own: the reason
+            why = next((w for w in c.get("warnings", []) if "not reported" in w), why)
         out.append({"log": log, "channel": c["name"], "mode": c.get("mode"), "k": c.get("k"),
                     "expected_k": c.get("expected_k"), "fit_percent": c.get("fit_percent"),
-                    "trustworthy": bool(c.get("trustworthy")),
+                    "T": c.get("T"), "T_upper": c.get("T_upper"),
+                    "trustworthy": bool(c.get("trustworthy")), "trusted_parameters": trusted,
                     "why": "" if c.get("trustworthy") else why})
     return out
 
@@ -105,8 +109,10 @@ def rows_for(path: str) -> tuple[dict, list[dict]]:
 
 
 def _bad_gain(r: dict) -> bool:
+    """A trusted k (the whole fit, or k alone) with the wrong sign or beyond 2x expected_k."""
     k, e = r.get("k"), r.get("expected_k")
-    if not r.get("trustworthy") or k is None:
+    trusted = r.get("trustworthy") or "k" in (r.get("trusted_parameters") or [])
+    if not trusted or k is None:
         return False
     if k < 0 and (e is None or e > 0):
         return True
@@ -115,15 +121,20 @@ def _bad_gain(r: dict) -> bool:
 
 def _channel_table(heads: list[dict]) -> Table:
     t = Table(title="every channel's reported fit: mode, k beside expected_k, trust and why not")
-    for c in ("log", "channel", "mode", "k", "exp. k", "fit %", "trust", "why not (first)"):
+    for c in ("log", "channel", "mode", "T [s]", "k", "exp. k", "fit %", "trust",
+              "why not (first)"):
         t.add_column(c, overflow="fold")
     for h in heads:
         for r in h["channels"]:
             k, e = r["k"], r["expected_k"]
-            t.add_row(r["log"][:18], r["channel"], r["mode"] or "-",
+            T = (f"<{r['T_upper']:.2g}" if r.get("T_upper") is not None  # a bound, not a T
+                 else "-" if r.get("T") is None else f"{r['T']:.2g}")
+            trust = ("ok" if r["trustworthy"] else ",".join(r.get("trusted_parameters") or [])
+                     or "no")
+            t.add_row(r["log"][:18], r["channel"], r["mode"] or "-", T,
                       "-" if k is None else f"{k:.3g}", "-" if e is None else f"{e:.3g}",
                       "-" if r["fit_percent"] is None else fit_text(r["fit_percent"]),
-                      "ok" if r["trustworthy"] else "no", r["why"][:70])
+                      trust, r["why"][:70])
     return t
 
 
@@ -157,12 +168,16 @@ def run(args: argparse.Namespace) -> int:
                   "ok" if r["trustworthy"] else "untrustworthy")
     con.print(t)
     con.print(_channel_table(heads))
-    bad = [r for r in rows if _bad_gain(r)]
+    bad = [r for r in rows if _bad_gain(r)] + [r for h in heads for r in h["channels"]
+                                               if _bad_gain(r)]
     chans = {(r["log"], r["channel"]): r for r in rows}
     off = sum(r["outside_airborne"] for r in chans.values())
     low = [r for r in chans.values() if r["min_height"] is not None
            and r["min_height"] < GROUND_M]
-    con.print(f"trustworthy segment fits with a negative k or k beyond 2x expected_k: "
-              f"{len(bad)}; fitted segments outside the airborne time: {off}; channels with a "
+    n_k = sum(1 for h in heads for r in h["channels"]
+              if r["trustworthy"] or "k" in r.get("trusted_parameters", []))
+    con.print(f"channels with a trusted k: {n_k}; trusted fits (segments or channels) with a "
+              f"negative k or k beyond 2x expected_k: {len(bad)}; fitted segments outside "
+              f"the airborne time: {off}; channels with a "
               f"fitted segment lower than {GROUND_M:g} m above ground: {len(low)}")
     return 0

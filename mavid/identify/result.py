@@ -60,6 +60,12 @@ class Identification:
     # untrustworthy only because an interval is too wide to vouch for every parameter
     # (mavid.identify.trust): the intervals still support what they exclude (a drop's shift)
     imprecise_only: bool = False
+    # the untrustworthy warnings (each a reason `trustworthy` is False)
+    reasons: list[str] = field(default_factory=list)
+    # T below what the samples resolve (mavid.resolution): its 95 % upper bound [s]; T and
+    # zeta are then not reported, and these parameters are trusted on their own evidence
+    T_upper: float | None = None
+    trusted_parameters: tuple[str, ...] = ()
     # Not serialised: the model response over the interval, for plots.
     t: np.ndarray | None = field(default=None, repr=False)
     y: np.ndarray | None = field(default=None, repr=False)
@@ -75,6 +81,7 @@ class Identification:
         is only an interval too wide for the trust bar, see `imprecise_only`)."""
         self.warnings.append(message)
         if untrustworthy:
+            self.reasons.append(message)
             self.imprecise_only = imprecise and (self.trustworthy or self.imprecise_only)
             self.trustworthy = False
 
@@ -92,17 +99,19 @@ class Identification:
         def ci(c: Interval) -> list[float | None]:
             return [f(c[0]), f(c[1])]
 
+        bounded = self.T_upper is not None  # never a T the samples do not resolve
         return {
             "method": self.method,
-            "T": f(self.T),
-            "zeta": f(self.zeta),
+            "T": None if bounded else f(self.T),
+            "T_upper": f(self.T_upper) if bounded else None,
+            "zeta": None if bounded else f(self.zeta),
             "k": f(self.k),
             "delay": f(self.delay),
             "bias": f(self.bias),
             "fit_percent": f(self.fit_percent),
             "residual_rms": f(self.residual_rms),
-            "T_ci": ci(self.T_ci),
-            "zeta_ci": ci(self.zeta_ci),
+            "T_ci": [0.0, f(self.T_upper)] if bounded else ci(self.T_ci),
+            "zeta_ci": [None, None] if bounded else ci(self.zeta_ci),
             "k_ci": ci(self.k_ci),
             "delay_ci": ci(self.delay_ci),
             "n_samples": int(self.n_samples),
@@ -113,6 +122,8 @@ class Identification:
             "validation_fit_percent": f(self.validation_fit_percent),
             "fixed": list(self.fixed),
             "trustworthy": bool(self.trustworthy),
+            "trusted_parameters": ([a for a in ("T", "zeta", "k", "delay") if a not in self.fixed]
+                                   if self.trustworthy else list(self.trusted_parameters)),
             "warnings": list(self.warnings),
             **({"segment_fits": [{k: ci(v) if k.endswith("_ci") else
                                   (f(v) if isinstance(v, float) else v)
