@@ -9,32 +9,15 @@ import pytest
 from scipy import signal
 from test_segment_rules import copter_tlog
 
+from mavid.bench.resolution import fast_plant, stick_steps
 from mavid.identify.segmented import identify_segments
 from mavid.resolution import MAX_BOUND_SAMPLES, bound_fast
 
 FINE_HZ = 1000.0
 
 
-def _steps(rng, t: np.ndarray, t0: float, t1: float) -> np.ndarray:
-    """Stick steps to random levels every 1-2.5 s inside [t0, t1), zero elsewhere."""
-    u = np.zeros(t.size)
-    s = t0
-    while s < t1:
-        u[(t >= s) & (t < t1)] = rng.uniform(-0.6, 0.6)
-        s += rng.uniform(1.0, 2.5)
-    return u
-
-
-def _fast_plant(rng, fs: float, T: float, k: float, dur: float = 12.0, noise: float = 0.5,
-                zeta: float = 0.7) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(t, u, y) of a plant k/(T^2 s^2 + 2 zeta T s + 1) simulated at 1 kHz and logged at
-    fs [Hz] with AR(1) sensor noise; the stick is held between log samples."""
-    t = np.arange(0.0, dur, 1 / FINE_HZ)
-    u = _steps(rng, t, 0.5, dur)
-    y = signal.lsim(signal.lti([k], [T * T, 2 * zeta * T, 1.0]), u, t)[1]
-    step = int(FINE_HZ / fs)
-    ts, us, ys = t[::step], u[::step], y[::step]
-    return ts, us, ys + 3.0 + signal.lfilter([1], [1, -0.7], rng.normal(0, noise, ts.size))
+def _fast_plant(rng, fs: float, T: float, k: float, noise: float = 0.5):
+    return fast_plant(rng, fs, T, k, noise=noise)
 
 
 def _bounded(windows):
@@ -87,7 +70,7 @@ def test_analyze_10_hz_stabilize_log_trusts_roll_k_beside_angle_max(tmp_path):
 
     rng = np.random.default_rng(11)
     t = np.arange(0.0, 90.0, 1 / FINE_HZ)
-    u = sum(_steps(rng, t, a, a + 9.0) for a in (5.0, 25.0, 45.0, 65.0))
+    u = sum(stick_steps(rng, t, a, a + 9.0) for a in (5.0, 25.0, 45.0, 65.0))
     y = signal.lsim(signal.lti([30.0], [0.04 ** 2, 2 * 0.7 * 0.04, 1.0]), u, t)[1]
     ts = t[::100]
     yl = y[::100] + signal.lfilter([1], [1, -0.7], rng.normal(0, 0.3, ts.size))
