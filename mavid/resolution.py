@@ -44,7 +44,8 @@ from mavid.identify.trust import TRUST_HALF_WIDTH
 MAX_BOUND_SAMPLES = 4.0  # T_upper beyond this many samples: not a bound on fast dynamics
 UNRESOLVED_SAMPLES = 2.0  # T (or its interval's lower end) below this: not resolved
 LEVEL = 0.95
-N_T = 24  # grid points of the T profile
+N_T = 10  # coarse grid points of the T profile
+REFINE = 4  # bisections of the step where the bound lies
 ZETA_RANGE = (0.05, 5.0)
 Window = tuple[np.ndarray, np.ndarray, np.ndarray]
 
@@ -101,43 +102,66 @@ def _rss(probs: list[Problem], T: float, zeta: float, delay: float
 
 def _profile_point(probs: list[Problem], T: float, dmax: float, start: tuple[float, float]
                    ) -> tuple[float, float, tuple[float, float], list[np.ndarray]]:
-    """min over zeta and delay of the RSS at T: (RSS, k, (zeta, delay), residuals)."""
+    """min over zeta and delay of the RSS at T: (RSS, k, (zeta, delay), residuals).
+    Nelder-Mead on (ln zeta, delay in samples) from the best of a coarse grid and `start`."""
     dt = probs[0].dt
-    lo = np.array([ZETA_RANGE[0], -dt])
-    hi = np.array([ZETA_RANGE[1], dmax])
+    lo = np.array([math.log(ZETA_RANGE[0]), -1.0])
+    hi = np.array([math.log(ZETA_RANGE[1]), dmax / dt])
 
     def cost(x: np.ndarray) -> float:
         x = np.clip(x, lo, hi)
-        return _rss(probs, T, float(x[0]), float(x[1]))[0]
+        return _rss(probs, T, math.exp(x[0]), x[1] * dt)[0]
 
-    best = min(((cost(np.array(x)), x) for x in
-                [start] + [(z, d) for z in (0.3, 0.7, 1.2, 2.5)
-                           for d in np.linspace(-dt, dmax, 5)]), key=lambda c: c[0])
-    sol = optimize.minimize(cost, np.array(best[1], float), method="Nelder-Mead",
-                            options={"xatol": 1e-3, "fatol": 1e-9, "maxiter": 200})
-    x = np.clip(sol.x if sol.fun <= best[0] else np.array(best[1], float), lo, hi)
-    rss, k, r = _rss(probs, T, float(x[0]), float(x[1]))
-    return rss, k, (float(x[0]), float(x[1])), r
+    starts = [(math.log(start[0]), start[1] / dt)] + [
+        (math.log(z), d) for z in (0.4, 1.0, 2.5) for d in np.linspace(-1.0, hi[1], 4)]
+    f0, x0 = min(((cost(np.array(x)), x) for x in starts), key=lambda c: c[0])
+    sol = optimize.minimize(cost, np.array(x0, float), method="Nelder-Mead",
+                            options={"xatol": 0.02, "fatol": 1e-6 * max(f0, 1e-300),
+                                     "maxiter": 150})
+    x = np.clip(sol.x if sol.fun <= f0 else np.array(x0, float), lo, hi)
+    zeta, delay = math.exp(x[0]), float(x[1] * dt)
+    rss, k, r = _rss(probs, T, zeta, delay)
+    return rss, k, (zeta, delay), r
 
 
 def profile(windows: list[Window], max_delay: float | None = None
             ) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, tuple]:
     """The output-error profile over T: (T grid [s], RSS, k at each T, the residual's
-    correlation inflation at the best T, (index of the best T, its (zeta, delay)))."""
+    correlation inflation at the best T, (index of the best T, its (zeta, delay))).
+    A coarse grid of N_T points, then REFINE bisections (in ln T) of the step where the
+    likelihood ratio first crosses its 95 % level above the best T."""
     probs = _problems(windows)
     dt = probs[0].dt
     dmax = max(min(default_max_delay(p, max_delay) for p in probs), 0.0)
-    grid = np.geomspace(dt / 10, MAX_BOUND_SAMPLES * dt * 1.5, N_T)
-    rss, ks, resid, shape = np.empty(N_T), np.empty(N_T), [], []
+    pts: dict[float, tuple] = {}
     start = (0.7, 0.0)
-    for i, T in enumerate(grid):
-        rss[i], ks[i], start, r = _profile_point(probs, float(T), dmax, start)
-        resid.append(r)
-        shape.append(start)
+    for T in np.geomspace(dt / 10, MAX_BOUND_SAMPLES * dt * 1.5, N_T):
+        pts[float(T)] = _profile_point(probs, float(T), dmax, start)
+        start = pts[float(T)][2]
+    n = sum(p.n for p in probs)
+    crit = float(stats.chi2.ppf(LEVEL, 1))
+    for _ in range(REFINE):
+        grid = np.array(sorted(pts))
+        rss = np.array([pts[T][0] for T in grid])
+        best = int(np.argmin(rss))
+        lr = n / _inflation(pts[grid[best]][3]) * np.log(rss / rss[best])
+        above = np.flatnonzero((lr > crit) & (np.arange(grid.size) > best))
+        if not above.size or not np.all(np.isfinite(rss)):
+            break
+        j = int(above[0])
+        T = float(math.sqrt(grid[j - 1] * grid[j]))
+        pts[T] = _profile_point(probs, T, dmax, pts[grid[j - 1]][2])
+    grid = np.array(sorted(pts))
+    rss = np.array([pts[T][0] for T in grid])
+    ks = np.array([pts[T][1] for T in grid])
     best = int(np.argmin(rss))
-    infl = (max(float(np.mean([correlation_inflation(r) for r in resid[best]])), 1.0)
-            if resid[best] else math.inf)
-    return grid, rss, ks, infl, (best, shape[best])
+    return grid, rss, ks, _inflation(pts[grid[best]][3]), (best, pts[grid[best]][2])
+
+
+def _inflation(resid: list[np.ndarray]) -> float:
+    """The residual's correlation inflation (mean over segments, >= 1; inf without one)."""
+    return max(float(np.mean([correlation_inflation(r) for r in resid])), 1.0) if resid \
+        else math.inf
 
 
 def upper_bound(grid: np.ndarray, rss: np.ndarray, n: int, inflation: float) -> float:
