@@ -18,7 +18,10 @@ Otherwise the result becomes the fast model: T_upper, k and the delay at the pro
 T and zeta are kept for the plots but not reported (to_dict: null, T_ci [0, T_upper]): they
 describe a response the samples do not show. k's 95 % interval is the wider of the model's
 (linear LS variance x correlation inflation x MODEL_WIDEN) and the segment jackknife's
-(Student t, S - 1 dof), then widened over the k the profile gives for every T up to T_upper.
+(normal quantile, as the joint estimator's), then widened over the k the profile gives for
+every T up to T_upper (never below one sample step: stick and response come from different
+messages whose relative timing is known to about a sample). A lone segment of at least
+2 x MIN_HALF is split in its two halves, the segments it is validated on.
 k is trusted (`trusted_parameters`) when that interval passes the trust bar
 (TRUST_HALF_WIDTH), every segment is predicted by the model fitted without it (within
 VALIDATION_MARGIN of the joint model's fit of it) and the fit % is >= MIN_FIT_PERCENT; with
@@ -38,14 +41,15 @@ from scipy import optimize, stats
 from mavid.identify.covariance import Z95, correlation_inflation
 from mavid.identify.problem import Problem, default_max_delay, simulate_window
 from mavid.identify.result import MIN_FIT_PERCENT, Identification, nrmse_fit
-from mavid.identify.segmented import MODEL_WIDEN, VALIDATION_MARGIN
+from mavid.identify.segmented import MIN_HALF, MODEL_WIDEN, VALIDATION_MARGIN
 from mavid.identify.trust import TRUST_HALF_WIDTH
 
 MAX_BOUND_SAMPLES = 4.0  # T_upper beyond this many samples: not a bound on fast dynamics
+MIN_BOUND_SAMPLES = 1.0  # and never below one sample (the stick/response timing)
 UNRESOLVED_SAMPLES = 2.0  # T (or its interval's lower end) below this: not resolved
 LEVEL = 0.95
 N_T = 10  # coarse grid points of the T profile
-REFINE = 4  # bisections of the step where the bound lies
+REFINE = 6  # bisections of the step where the bound lies
 ZETA_RANGE = (0.05, 5.0)
 Window = tuple[np.ndarray, np.ndarray, np.ndarray]
 
@@ -100,10 +104,12 @@ def _rss(probs: list[Problem], T: float, zeta: float, delay: float
     return float(r @ r), float(coef[0]), np.split(r, cuts)
 
 
-def _profile_point(probs: list[Problem], T: float, dmax: float, start: tuple[float, float]
+def _profile_point(probs: list[Problem], T: float, dmax: float,
+                   starts: list[tuple[float, float]], coarse: bool = True
                    ) -> tuple[float, float, tuple[float, float], list[np.ndarray]]:
     """min over zeta and delay of the RSS at T: (RSS, k, (zeta, delay), residuals).
-    Nelder-Mead on (ln zeta, delay in samples) from the best of a coarse grid and `start`."""
+    Nelder-Mead on (ln zeta, delay in samples) from the best of `starts` ((zeta, delay [s])
+    pairs) and, with `coarse`, a coarse grid."""
     dt = probs[0].dt
     lo = np.array([math.log(ZETA_RANGE[0]), -1.0])
     hi = np.array([math.log(ZETA_RANGE[1]), dmax / dt])
@@ -112,9 +118,10 @@ def _profile_point(probs: list[Problem], T: float, dmax: float, start: tuple[flo
         x = np.clip(x, lo, hi)
         return _rss(probs, T, math.exp(x[0]), x[1] * dt)[0]
 
-    starts = [(math.log(start[0]), start[1] / dt)] + [
-        (math.log(z), d) for z in (0.4, 1.0, 2.5) for d in np.linspace(-1.0, hi[1], 4)]
-    f0, x0 = min(((cost(np.array(x)), x) for x in starts), key=lambda c: c[0])
+    xs = [(math.log(z), d / dt) for z, d in starts]
+    if coarse:
+        xs += [(math.log(z), d) for z in (0.4, 1.0, 2.5) for d in np.linspace(-1.0, hi[1], 4)]
+    f0, x0 = min(((cost(np.array(x)), x) for x in xs), key=lambda c: c[0])
     sol = optimize.minimize(cost, np.array(x0, float), method="Nelder-Mead",
                             options={"xatol": 0.02, "fatol": 1e-6 * max(f0, 1e-300),
                                      "maxiter": 150})
@@ -124,20 +131,44 @@ def _profile_point(probs: list[Problem], T: float, dmax: float, start: tuple[flo
     return rss, k, (zeta, delay), r
 
 
+def _smooth(probs: list[Problem], pts: dict, dmax: float, around: float | None = None
+            ) -> None:
+    """The profile is continuous in T: a point whose inner optimum is worse than what its
+    neighbours' optima give it (a local minimum in the delay) is refitted from them, in
+    place, until no point improves (at most 3 passes); `around`: only that point and its
+    neighbours."""
+    for _ in range(3):
+        grid = sorted(pts)
+        todo = range(len(grid))
+        if around is not None:
+            i = grid.index(around)
+            todo = [j for j in (i - 1, i, i + 1) if 0 <= j < len(grid)]
+        changed = False
+        for i in todo:
+            T = grid[i]
+            nb = [pts[grid[j]][2] for j in (i - 1, i + 1) if 0 <= j < len(grid)]
+            cand = _profile_point(probs, T, dmax, nb, coarse=False)
+            if cand[0] < pts[T][0] * (1 - 1e-9):
+                pts[T], changed = cand, True
+        if not changed:
+            return
+
+
 def profile(windows: list[Window], max_delay: float | None = None
             ) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, tuple]:
     """The output-error profile over T: (T grid [s], RSS, k at each T, the residual's
     correlation inflation at the best T, (index of the best T, its (zeta, delay))).
-    A coarse grid of N_T points, then REFINE bisections (in ln T) of the step where the
-    likelihood ratio first crosses its 95 % level above the best T."""
+    A coarse grid of N_T points (smoothed: `_smooth`), then REFINE bisections (in ln T) of
+    the step where the likelihood ratio first crosses its 95 % level above the best T."""
     probs = _problems(windows)
     dt = probs[0].dt
     dmax = max(min(default_max_delay(p, max_delay) for p in probs), 0.0)
     pts: dict[float, tuple] = {}
     start = (0.7, 0.0)
     for T in np.geomspace(dt / 10, MAX_BOUND_SAMPLES * dt * 1.5, N_T):
-        pts[float(T)] = _profile_point(probs, float(T), dmax, start)
+        pts[float(T)] = _profile_point(probs, float(T), dmax, [start])
         start = pts[float(T)][2]
+    _smooth(probs, pts, dmax)
     n = sum(p.n for p in probs)
     crit = float(stats.chi2.ppf(LEVEL, 1))
     for _ in range(REFINE):
@@ -150,7 +181,8 @@ def profile(windows: list[Window], max_delay: float | None = None
             break
         j = int(above[0])
         T = float(math.sqrt(grid[j - 1] * grid[j]))
-        pts[T] = _profile_point(probs, T, dmax, pts[grid[j - 1]][2])
+        pts[T] = _profile_point(probs, T, dmax, [pts[grid[j - 1]][2], pts[grid[j]][2]])
+        _smooth(probs, pts, dmax, around=T)
     grid = np.array(sorted(pts))
     rss = np.array([pts[T][0] for T in grid])
     ks = np.array([pts[T][1] for T in grid])
@@ -186,7 +218,7 @@ def _loo(probs: list[Problem], T: float, dmax: float, x0: tuple[float, float]
     out = []
     for i in range(len(probs)):
         rest = probs[:i] + probs[i + 1:]
-        _, k, (z, d), _ = _profile_point(rest, T, dmax, x0)
+        _, k, (z, d), _ = _profile_point(rest, T, dmax, [x0])
         out.append((k, d, _predict(probs[i], T, z, k, d)))
     return out
 
@@ -252,6 +284,10 @@ def fast_fit(windows: list[Window], max_delay: float | None = None) -> FastFit |
     t_up = upper_bound(grid, rss, n, infl)
     if not (math.isfinite(t_up) and t_up <= MAX_BOUND_SAMPLES * dt):
         return None
+    # never a bound below the sample step: stick and response are logged by different
+    # messages, their relative timing is known to about a sample, and a T below that is not
+    # in the data whatever the profile's curvature says
+    t_up = max(t_up, MIN_BOUND_SAMPLES * dt)
     T, (zeta, delay) = float(grid[best[0]]), best[1]
     k = float(ks[best[0]])
     dmax = max(min(default_max_delay(p, max_delay) for p in probs), 0.0)
@@ -265,7 +301,9 @@ def fast_fit(windows: list[Window], max_delay: float | None = None) -> FastFit |
         with np.errstate(all="ignore"):
             loo = _loo(probs, T, dmax, (zeta, delay))
         s = len(loo)
-        tq = float(stats.t.ppf(0.975, s - 1))
+        # the normal quantile, as the joint estimator's jackknife (mavid.identify.segmented:
+        # Student's t made 2-3 segment intervals 100 % wide in calm air)
+        tq = Z95
         for a, j in (("k", 0), ("delay", 1)):
             v = np.array([x[j] for x in loo])
             jk = tq * math.sqrt((s - 1) / s * float(np.sum((v - v.mean()) ** 2)))
@@ -320,6 +358,10 @@ def bound_fast(res: Identification, windows: list[Window],
     dt = float(np.median(np.diff(windows[0][0])))
     if not t_unresolved(res, dt):
         return
+    halves = len(windows) == 1 and windows[0][0][-1] - windows[0][0][0] >= 2 * MIN_HALF
+    if halves:  # a lone segment is validated on its two halves (as the joint estimator's)
+        n = windows[0][0].size // 2
+        windows = [tuple(a[:n] for a in windows[0]), tuple(a[n:] for a in windows[0])]
     ff = fast_fit(windows, max_delay)
     if ff is None:
         return
@@ -347,6 +389,9 @@ def bound_fast(res: Identification, windows: list[Window],
     if trusted and ff.delay >= -0.5 * dt and (ff.delay_ci[1] - ff.delay_ci[0]) / 2 <= dt:
         trusted.append("delay")
     res.trusted_parameters = tuple(trusted)
+    if halves:
+        res.warn("one excitation segment only: its two halves are the segments the fast "
+                 "model is validated on", untrustworthy=False)
     res.warn(f"T is below what the {1 / dt:.3g} Hz samples resolve: T < {ff.T_upper:.3g} s "
              "(95 % bound of the output-error profile); T and zeta are not reported"
              + (f"; {' and '.join(trusted)} trusted on their own evidence" if trusted else ""),

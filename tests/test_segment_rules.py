@@ -140,3 +140,18 @@ def test_no_pitch_stick_no_pitch_rate_segment(tmp_path, seed):
     res = identify_channel("pitch_rate", chans["pitch_rate"])
     assert res.result is None and "no stick excitation" in res.error
     assert "0.5 s rolling std" in res.error
+
+
+def test_log171_acro_rate_channels_beside_acro_rp_p(refdata):
+    """log171's ACRO: roll_rate fitted with the rate rules, k beside ACRO_RP_P x 45 = 360;
+    pitch_rate has no segment and says why: its only pitch manoeuvre (0.5 s rolling std up to
+    0.07) ends 0.9 s later, 2 s before the crash's impact (< the 1 s a rate segment needs)."""
+    from mavid.bench.modes import rows_for
+
+    head, _ = rows_for(str(refdata / "dronekit-la-testdata__log171.bin"))
+    rows = {r["channel"]: r for r in head["channels"]}
+    roll = rows["roll_rate"]
+    assert roll["mode"] == "ACRO" and roll["expected_k"] == pytest.approx(8 * 45)
+    assert 0.5 <= roll["k"] / roll["expected_k"] <= 1.0  # ACRO_RP_EXPO 0.3 lowers small sticks
+    pitch = rows["pitch_rate"]
+    assert pitch["k"] is None and "never for the 1 s of valid data" in pitch["why"]
