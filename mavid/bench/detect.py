@@ -9,7 +9,8 @@ Per case: flights; eligible = flights whose drop is measurable, i.e. on some cha
 event-based pre/post fits at the true time differ in T by more than 3x the wider of the two
 95 % interval widths; det = payload drops reported among the eligible; |err| median/max of
 the reported time; cover = reported 95 % interval containing the true time among the
-detections; det/all = payload drops reported among all drop flights; false = reports on the
+detections; wid = median width of that interval [s]; det/all = payload drops reported among
+all drop flights (of which there are that many); false = reports on the
 no-drop flights of the case. Flights are made by
 mavid.bench.detect_flights; the pool runs `--jobs` processes (default 2).
 """
@@ -100,6 +101,8 @@ def _run_flight(job: tuple) -> dict:
            "t": None if a is None else a.t, "seconds": time.perf_counter() - tic}
     if a is not None and a.detection is not None:
         out["interval"] = list(a.detection.interval)
+        out["placed_interval"] = list(a.detection.placed_interval)
+        out["scan_interval"] = list(a.detection.coarse_interval)
     elif a is None and event == "drop":  # why not: did the detector fire (then the fits' gate)?
         from mavid.drop import detect_drop
 
@@ -184,6 +187,7 @@ def summarise(rows: list[dict]) -> list[dict]:
             err = [abs(r["t"] - r["t_true"]) for r in det]
             cover = [r["interval"][0] - 1e-6 <= r["t_true"] <= r["interval"][1] + 1e-6
                      for r in det if "interval" in r]
+            width = [r["interval"][1] - r["interval"][0] for r in det if "interval" in r]
             none = [r for r in case if r["event"] == "none"]
             pick = [r for r in case if r["event"] == "pickup"]
             out.append({
@@ -195,6 +199,7 @@ def summarise(rows: list[dict]) -> list[dict]:
                 "err_median": float(np.median(err)) if err else None,
                 "err_max": float(np.max(err)) if err else None,
                 "coverage": float(np.mean(cover)) if cover else None,
+                "width_median": float(np.median(width)) if width else None,
                 "no_drop_flights": len(none), "false_alarms": sum(r["reported"] for r in none),
                 "failed_flights": [f"{r['event']} seed {r['seed']}: {r['failed'][:80]}"
                                    for r in failed],
@@ -212,15 +217,16 @@ def _f(x: float | None, fmt: str) -> str:
 
 
 def table(summary: list[dict], events: list[dict], real: list[dict]) -> str:
-    lines = ["case           drops elig det/elig  rate det/all |err| med/max s cover false/none",
+    lines = ["case           elig det/elig  rate det/all |err| med/max s cover wid s false/none",
              "-" * 79]
     for s in summary:
         case = f"{s['inputs']} {s['gusts']}"
-        lines.append(f"{case:14s} {s['flights']:5d} {s['eligible']:4d} "
+        lines.append(f"{case:14s} {s['eligible']:4d} "
                      f"{s['detected_eligible']:4d}/{s['eligible']:<3d} "
                      f"{_f(s['rate_eligible'], '5.0%')} {s['detected']:3d}/{s['flights']:<3d} "
                      f"{_f(s['err_median'], '6.2f')}/{_f(s['err_max'], '<6.2f')}  "
-                     f"{_f(s['coverage'], '5.0%')} {s['false_alarms']:5d}/{s['no_drop_flights']}")
+                     f"{_f(s['coverage'], '5.0%')} {_f(s['width_median'], '5.1f')} "
+                     f"{s['false_alarms']:5d}/{s['no_drop_flights']}")
     lines.append("-" * 79)
     pk = [(s["pickup_as_drop"], s["pickup_as_change"], s["pickups"]) for s in summary]
     lines.append(f"payload pick-ups: {sum(p[2] for p in pk)} flights, reported as drop "

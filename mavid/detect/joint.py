@@ -65,12 +65,14 @@ class Detection:
     direction: dict[str, float] = field(default_factory=dict)
     t_coarse: float = math.nan  # the scan's time before placement (refine.py) [s]
     coarse_interval: tuple[float, float] = (math.nan, math.nan)  # the scan's 95 % set [s]
+    placed_interval: tuple[float, float] = (math.nan, math.nan)  # the placement's own set [s]
 
     def to_dict(self) -> dict:
         f = finite_or_none
         return {"detected": self.detected, "t": f(self.t), "t_coarse": f(self.t_coarse),
                 "coarse_interval": [f(self.coarse_interval[0]), f(self.coarse_interval[1])],
                 "interval": [f(self.interval[0]), f(self.interval[1])],
+                "placed_interval": [f(self.placed_interval[0]), f(self.placed_interval[1])],
                 "stat": self.stat, "threshold": self.threshold, "support": self.support,
                 "T_ratio": {n: f(r) for n, r in self.direction.items()},
                 "channels": {n: {"t_peak": f(p.peak[0]), "stat_peak": p.peak[1],

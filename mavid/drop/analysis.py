@@ -33,7 +33,12 @@ MIN_SIDE_SEGMENT = 4.0  # s: shortest piece of an excitation segment used on one
 MAX_SIDE = 300.0  # [s] of data used on each side of a drop (nearest to it)
 GUARD = 1.0  # s excluded on each side of a logged drop (the transition)
 MIN_FIT_FOR_DETECTION = 50.0  # % whole-channel fit below which a channel is not scanned
-OE_LEVEL = 10.8  # least output-error LR of the placed switch (chi-square(1) 99.9 %)
+#: Least output-error LR of the placed switch over no switch in the window (chi-square(1)
+#: 95 %) for the placement to place the change; below it the scan's time and set stand.
+#: (It used to refuse the detection at 10.8: that refused eligible drops in gusty air whose
+#: scan set held the truth, while no no-drop flight or real log ever reached the test; the
+#: false-alarm guards are the scan's threshold and support and the side fits' significance.)
+OE_LEVEL = 3.84
 PAYLOAD_DROP = "payload drop"
 CHANGE_OF_DYNAMICS = "change of dynamics"
 
@@ -272,13 +277,20 @@ def detect_drop(channels: dict[str, Channel | ChannelError],
         # The scan's filter smears a change over ~2T after it: look from before its bound.
         lead = 2.0 + 2.0 * max(d.T for d in data)
         place = refine_change(data, det.interval[0] - lead, det.interval[1] + 1.0)
-        if place is not None and place.gain < OE_LEVEL:
-            # Switching between the side models explains the window no better than either
-            # alone: the scan saw estimator bias, not a change.
-            det.detected = False
-        elif place is not None:
+        # When switching between the side models explains the window no better than either
+        # alone (gain < OE_LEVEL), the change lies where the window's data cannot place it
+        # (e.g. before a sweep whose start the post model already explains): the scan's time
+        # and set stand, and the side fits' significance and physics (analyse_drop) decide.
+        if place is not None and place.gain >= OE_LEVEL:
+            # The placement's set holds the side fits fixed, so it is over-confident when
+            # gusts make them uncertain (83-94 % coverage in gusty air on flights outside the
+            # bench's seeds); the scan's set re-estimates both sides at every split (the
+            # profile over the split), so the reported 95 % set is the hull of the two, with
+            # the placement's time inside it.
             det.t_coarse, det.coarse_interval = det.t, det.interval
-            det.t, det.interval = place.t, (place.lo, place.hi)
+            det.placed_interval = (place.lo, place.hi)
+            det.t = place.t
+            det.interval = (min(place.lo, det.interval[0]), max(place.hi, det.interval[1]))
     return det
 
 
@@ -300,7 +312,10 @@ def analyse_drop(log: FlightLog | None, channels: dict[str, Channel | ChannelErr
             return None
         t, source = det.t, "detected"
         a, b = det.interval
-        excl = (min(a, t - GUARD), max(b, t + GUARD))
+        # the side fits leave out the transition where the placement puts it (the wider
+        # reported set would cost the post fit its first manoeuvres)
+        pa, pb = det.placed_interval if math.isfinite(det.placed_interval[0]) else (a, b)
+        excl = (min(pa, t - GUARD), max(pb, t + GUARD))
         detail = (f"change of dynamics detected (joint likelihood ratio {det.stat:.0f} > "
                   f"{det.threshold:.0f}); the data place it between {a:.2f} and {b:.2f} s "
                   f"(95 %)")
