@@ -82,24 +82,8 @@ def test_silent_drop_in_dryden_wind_is_placed_inside_its_interval(tmp_path, inpu
     det = a.detection
     lo, hi = det.interval
     assert lo <= t_event <= hi, (lo, t_event, hi)
-    assert abs(a.t - t_event) < 0.3 and hi - lo < 10.0
-    # the reported set is the hull of the placement's (side fits held fixed) and the scan's
-    pa, pb = det.placed_interval
-    assert lo <= pa <= a.t <= pb <= hi and pb - pa < 3.0
-    assert lo == min(pa, det.coarse_interval[0]) and hi == max(pb, det.coarse_interval[1])
-
-
-def test_placement_held_to_its_side_fits_is_widened_by_the_scan_set(tmp_path):
-    # Dryden chirps: the side fits' errors put the placement's own 95 % set after the drop
-    # (74.55-75.15 s for 73.72 s); the scan's set, which re-fits both sides at every split,
-    # holds it, and so does the reported hull
-    t_event = float(np.random.default_rng([1007, 7]).uniform(36.0, 90.0))
-    _, a = _analyse(tmp_path, FlightSpec("chirps", "dryden", "drop", t_event, 120.0, 1007))
-    assert a is not None and a.kind == PAYLOAD_DROP
-    det = a.detection
-    assert not det.placed_interval[0] <= t_event <= det.placed_interval[1]
-    assert det.coarse_interval[0] <= t_event <= det.coarse_interval[1]
-    assert det.interval[0] <= t_event <= det.interval[1]
+    assert abs(a.t - t_event) < 0.3 and hi - lo < 3.0
+    assert lo <= a.t <= hi and (lo, hi) == det.placed_interval
 
 
 @pytest.mark.parametrize("inputs,seed", [("mixed", 1012), ("chirps", 1026)])

@@ -46,7 +46,7 @@ LOG_SUFFIXES = (".tlog", ".bin", ".ulg", ".px4log")
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--flights", type=int, default=30,
                         help="drop flights per case (default 30; no-drop: max(10, N/3) per case)")
-    parser.add_argument("--jobs", type=int, default=2, help="worker processes (default 2)")
+    parser.add_argument("-j", "--jobs", type=int, default=2, help="worker processes (default 2)")
     parser.add_argument("--duration", type=float, default=120.0, help="flight length [s]")
     parser.add_argument("--seed", type=int, default=0, help="first seed")
     parser.add_argument("--refdata", default=str(REFDATA), help="folder of real logs")

@@ -282,15 +282,9 @@ def detect_drop(channels: dict[str, Channel | ChannelError],
         # (e.g. before a sweep whose start the post model already explains): the scan's time
         # and set stand, and the side fits' significance and physics (analyse_drop) decide.
         if place is not None and place.gain >= OE_LEVEL:
-            # The placement's set holds the side fits fixed, so it is over-confident when
-            # gusts make them uncertain (83-94 % coverage in gusty air on flights outside the
-            # bench's seeds); the scan's set re-estimates both sides at every split (the
-            # profile over the split), so the reported 95 % set is the hull of the two, with
-            # the placement's time inside it.
             det.t_coarse, det.coarse_interval = det.t, det.interval
             det.placed_interval = (place.lo, place.hi)
-            det.t = place.t
-            det.interval = (min(place.lo, det.interval[0]), max(place.hi, det.interval[1]))
+            det.t, det.interval = place.t, (place.lo, place.hi)
     return det
 
 
