@@ -82,8 +82,11 @@ def test_silent_drop_in_dryden_wind_is_placed_inside_its_interval(tmp_path, inpu
     det = a.detection
     lo, hi = det.interval
     assert lo <= t_event <= hi, (lo, t_event, hi)
-    assert abs(a.t - t_event) < 0.3 and hi - lo < 3.0
-    assert lo <= a.t <= hi and (lo, hi) == det.placed_interval
+    assert abs(a.t - t_event) < 0.3 and hi - lo < 6.0
+    # the side fits' own T intervals (and the calibrated LR factor) widen the set they give
+    # as fitted, which stays as narrow as it was
+    pa, pb = det.placed_interval
+    assert lo <= pa <= pb <= hi and pb - pa < 3.0
 
 
 @pytest.mark.parametrize("inputs,seed", [("mixed", 1012), ("chirps", 1026)])

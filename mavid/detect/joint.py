@@ -65,7 +65,7 @@ class Detection:
     direction: dict[str, float] = field(default_factory=dict)
     t_coarse: float = math.nan  # the scan's time before placement (refine.py) [s]
     coarse_interval: tuple[float, float] = (math.nan, math.nan)  # the scan's 95 % set [s]
-    placed_interval: tuple[float, float] = (math.nan, math.nan)  # the placement's own set [s]
+    placed_interval: tuple[float, float] = (math.nan, math.nan)  # side fits as fitted [s]
 
     def to_dict(self) -> dict:
         f = finite_or_none

@@ -12,13 +12,16 @@ difference pre - post at tau, so the cost is prefix/suffix sums and correlations
 
 Each channel's cost is scaled by its residual variance times its residuals' long-run factor
 (gusts make them coloured), so cost differences are log-likelihood ratios; the 95 % set is
-{tau: cost(tau) - min <= 7.35} (the break-date LR quantile, see joint.py).
+{tau: cost(tau) - min <= 7.35} (the break-date LR quantile, see joint.py) with the side
+fits as fitted. The side fits are estimates, though, and in gusts that set held the truth in
+only 83 % of Dryden flights: the reported set is the hull of the sets with each side's T at
+the ends of its 95 % interval, each at OVERDISPERSION x 7.35 (calibrated, see there).
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from scipy import signal
@@ -35,6 +38,12 @@ SIDE = 120.0  # [s] of data each side of the window that the side fits use
 LEAD = 3.0  # [s] simulated before the window (initial-state transient)
 MAX_LAG = 2.0  # [s] of residual correlation in the long-run factor
 NOISE_SPAN = 20.0  # [s] of the old model's output error that its noise model is fitted to
+#: Factor on the break-date LR quantile of the 95 % set: the switch's LR at the true time is
+#: heavier-tailed than the theory's (gusts that vary over the flight, side models fitted on
+#: disturbed data). Calibrated on SITL flights outside the bench's seeds (1000-1039, Dryden
+#: and OU air, 158 detections): at 1 the set held the truth in 83 % (Dryden) / 96 % (OU),
+#: at 2 in 95 % / 100 % before the side-T bounds below widen it further.
+OVERDISPERSION = 2.0
 
 
 @dataclass
@@ -65,6 +74,7 @@ class Placement:
     hi: float
     fits: dict
     gain: float = 0.0  # scaled cost of no switch in the window (either model) minus the best
+    core: tuple[float, float] = (math.nan, math.nan)  # the set with the side fits as fitted
 
 
 def states(model: SecondOrder, u: np.ndarray, dt: float, x0: np.ndarray,
@@ -223,14 +233,36 @@ def _usable(f) -> bool:
                 and (hi - lo) / f.T <= MAX_REL_T_CI)
 
 
+def _bounds(fits: list) -> list[tuple[SecondOrder, SecondOrder]]:
+    """The side models with one side's T at an end of its 95 % interval (the others kept):
+    the placement's set is re-taken for each, so the side fits' own error widens it."""
+    pre, post = fits[0].model, fits[1].model
+    out = []
+    for side, f in ((0, fits[0]), (1, fits[1])):
+        for T in f.T_ci:
+            if math.isfinite(T) and T > 0:
+                m = replace(f.model, T=float(T))
+                out.append((m, post) if side == 0 else (pre, m))
+    return out
+
+
+def _set(total: np.ndarray, taus: np.ndarray) -> tuple[float, float]:
+    """Hull [s] of {tau: total(tau) - min <= OVERDISPERSION * INTERVAL_LR}."""
+    from mavid.detect.joint import INTERVAL_LR
+
+    near = np.flatnonzero(total - total.min() <= OVERDISPERSION * INTERVAL_LR)
+    return float(taus[near[0]]), float(taus[near[-1]])
+
+
 def refine_change(data: list[ChannelData], lo: float, hi: float,
                   step: float = 0.02) -> Placement | None:
     """Place a change the scan bounded to [lo, hi] [s] (module docstring); None when no
-    channel has trustworthy-enough side fits around the window."""
-    from mavid.detect.joint import INTERVAL_LR
-
+    channel has trustworthy-enough side fits around the window. The 95 % set is the hull of
+    the sets with the side models as fitted and with each side's T at the ends of its 95 %
+    interval (for every channel at once), so it carries the side fits' uncertainty."""
     taus = np.arange(lo, hi + step / 2, step)
     total = np.zeros(taus.size)
+    moved = np.zeros((4, taus.size))
     fits_by = {}
     dt_max = step
     for d in data:
@@ -253,19 +285,23 @@ def refine_change(data: list[ChannelData], lo: float, hi: float,
         # a switch at sample i covers every change time in (t[i-1], t[i]]
         j = np.clip(np.searchsorted(d.t[w0:i1], taus - 1e-9), 0, cost.size - 1)
         total += cost[j] / scale
+        for k, (a, b) in enumerate(_bounds(fits)[:4]):
+            moved[k] += switched_costs(d.t, d.u, d.y, m, a, b, i0, i1, w0, ar)[0][j] / scale
         fits_by[d.name] = (fits[0], fits[1])
         dt_max = max(dt_max, dt)
     if not fits_by:
         return None
     total -= total.min()
     gain = float(min(total[0], total[-1]))
-    near = np.flatnonzero(total <= INTERVAL_LR)
+    ends = [_set(c, taus) for c in (total, *moved) if np.any(c)]
     # A change inside a sample interval is modelled by the switch at either end of it, and
     # the samples' own time stamps are only good to a sample: one sample more each side.
-    lo_t, hi_t = float(taus[near[0]]) - dt_max, float(taus[near[-1]]) + dt_max
+    lo_t = min(e[0] for e in ends) - dt_max
+    hi_t = max(e[1] for e in ends) + dt_max
+    core = (ends[0][0] - dt_max, ends[0][1] + dt_max)
     # Point estimate: the median of the likelihood over tau (flat prior), which is the middle
     # of a flat stretch where the data cannot tell and the minimum where they can.
     p = np.exp(-0.5 * total)
     cdf = np.cumsum(p) / p.sum()
     t_hat = float(np.clip(taus[int(np.searchsorted(cdf, 0.5))], lo_t, hi_t))
-    return Placement(taus, total, t_hat, lo_t, hi_t, fits_by, gain)
+    return Placement(taus, total, t_hat, lo_t, hi_t, fits_by, gain, core)

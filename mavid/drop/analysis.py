@@ -283,7 +283,7 @@ def detect_drop(channels: dict[str, Channel | ChannelError],
         # and set stand, and the side fits' significance and physics (analyse_drop) decide.
         if place is not None and place.gain >= OE_LEVEL:
             det.t_coarse, det.coarse_interval = det.t, det.interval
-            det.placed_interval = (place.lo, place.hi)
+            det.placed_interval = place.core
             det.t, det.interval = place.t, (place.lo, place.hi)
     return det
 
@@ -306,8 +306,9 @@ def analyse_drop(log: FlightLog | None, channels: dict[str, Channel | ChannelErr
             return None
         t, source = det.t, "detected"
         a, b = det.interval
-        # the side fits leave out the transition where the placement puts it (the wider
-        # reported set would cost the post fit its first manoeuvres)
+        # the side fits leave out the transition where the placement with the side fits as
+        # fitted puts it (the reported set, widened by their uncertainty, would cost the
+        # post fit its first manoeuvres and the report its significance)
         pa, pb = det.placed_interval if math.isfinite(det.placed_interval[0]) else (a, b)
         excl = (min(pa, t - GUARD), max(pb, t + GUARD))
         detail = (f"change of dynamics detected (joint likelihood ratio {det.stat:.0f} > "
