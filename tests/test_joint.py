@@ -3,6 +3,8 @@ hold, the leave-one-segment-out evidence (mavid.identify.segmented / joint / noi
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 from scipy import signal, stats
@@ -142,9 +144,10 @@ def test_coverage_on_a_seeded_set_of_light_gust_flights():
 
 def test_a_lone_segment_is_its_own_fit_widened_with_a_real_delay_kept():
     """One segment: the result is the segment's own default fit (not a joint refit that can
-    drift from it), its intervals x ONE_SEGMENT_WIDEN; a real delay the forward selection
-    would drop as insignificant in heavy noise stays free (fixed at zero it goes into T)."""
-    from mavid.identify.segmented import ONE_SEGMENT_WIDEN
+    drift from it), its intervals its own pooled with its halves' scatter; a real delay the
+    forward selection would drop as insignificant in heavy noise stays free (fixed at zero
+    it goes into T)."""
+    from mavid.identify.intervals import pooled_half
 
     truth = dict(TRUTH, delay=0.06)
     t, u, y = _flight(8, 0.0, kinds=("chirp",), truth=truth)
@@ -156,8 +159,12 @@ def test_a_lone_segment_is_its_own_fit_widened_with_a_real_delay_kept():
     res, ev = identify_segments(noisy)
     own = identify(*noisy[0], select_delay=False)
     assert res.T == own.T and res.delay == own.delay and res.delay != 0.0
-    assert (res.T_ci[1] - res.T_ci[0]) == pytest.approx(
-        ONE_SEGMENT_WIDEN * (own.T_ci[1] - own.T_ci[0]), rel=1e-12)
+    parts, own_half = res.interval_parts, (own.T_ci[1] - own.T_ci[0]) / 2
+    assert parts["model"]["T"] == pytest.approx(own_half, rel=1e-12)
+    assert parts["evidence_dof"] == 1 and len(parts["halves"]) == 2
+    assert (res.T_ci[1] - res.T_ci[0]) / 2 == pytest.approx(
+        pooled_half(own_half, parts["evidence_sd"]["T"], 1), rel=1e-12)
+    assert (res.T_ci[1] - res.T_ci[0]) / 2 > own_half
     assert len(ev) == 1 and ev[0].used
     # noise-free: the lone segment is still exact
     u = gusts.stick(np.random.default_rng(1), ["chirp"], truth["T"])
@@ -223,7 +230,8 @@ def test_a_lone_segment_whose_halves_disagree_is_not_trusted():
 def test_a_joint_interval_is_widened_by_the_segments_scatter():
     """Two segments of different vehicles: their own estimates scatter far beyond their own
     intervals, so the joint interval grows by the scale factor sqrt(chi^2 / (n - 1))."""
-    from mavid.identify.segmented import MODEL_WIDEN
+    from mavid.identify.covariance import Z95
+    from mavid.identify.intervals import pooled_half
 
     t, u, y = _flight(12, 0.0, kinds=("step", "chirp"))
     other = response(1.3 * TRUTH["T"], TRUTH["zeta"], TRUTH["k"], TRUTH["delay"],
@@ -235,5 +243,29 @@ def test_a_joint_interval_is_widened_by_the_segments_scatter():
     parts = res.interval_parts
     assert parts["scatter_scale"]["T"] > 3
     assert parts["half"]["T"] >= parts["scatter_scale"]["T"] * parts["model"]["T"] * (1 - 1e-12)
-    assert parts["half"]["T"] >= MODEL_WIDEN * parts["model"]["T"] * (1 - 1e-12)
+    m = parts["model"]["T"]
+    assert parts["half"]["T"] >= pooled_half(m, parts["scatter_scale"]["T"] * m / Z95,
+                                             parts["S"] - 1) * (1 - 1e-12)
+    assert parts["half"]["T"] >= parts["scatter_scale"]["T"] * m * (1 - 1e-12)
     assert not res.trustworthy
+
+
+def test_pooled_interval_weighs_the_model_against_the_segments_evidence():
+    """The model covariance counts MODEL_DOF degrees of freedom: no evidence gives Student t
+    on them, evidence as wide as the model changes nothing but the quantile, wide evidence
+    widens (all the way to its own with many segments), evidence that contradicts the model (F test) is a
+    floor, and the result is never below the model's 1.96 sigma."""
+    from mavid.identify.covariance import Z95
+    from mavid.identify.intervals import MODEL_DOF, pooled_half
+
+    h = Z95 * 0.1
+    assert pooled_half(h, None, 0) == pytest.approx(stats.t.isf(0.025, MODEL_DOF) * 0.1)
+    assert pooled_half(h, 0.1, 3) == pytest.approx(stats.t.isf(0.025, MODEL_DOF + 3) * 0.1)
+    assert pooled_half(h, 0.12, 1) > pooled_half(h, 0.1, 1)
+    assert pooled_half(h, 0.12, 2000) == pytest.approx(Z95 * 0.12, rel=0.01)  # evidence rules
+    pooled = stats.t.isf(0.025, MODEL_DOF + 1) * math.sqrt((MODEL_DOF * 0.01 + 0.0144)
+                                                          / (MODEL_DOF + 1))
+    assert pooled_half(h, 0.12, 1) == pytest.approx(pooled)  # not contradicted: pooled
+    assert pooled_half(h, 1.0, 1) == pytest.approx(Z95 * 1.0)  # contradicted: the floor
+    assert pooled_half(h, 0.0, 40) == pytest.approx(h)
+    assert math.isnan(pooled_half(math.nan, 0.1, 1))

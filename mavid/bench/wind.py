@@ -114,16 +114,31 @@ def fly(plan: dict, directory: str) -> dict:
     t_sim = time.perf_counter() - tic
     try:
         # Without a drop the channel results do not depend on the drop report: skip its search.
-        report = analyze_log(path, drop=truth["drop"]["time"] is not None).to_dict()
+        rep = analyze_log(path, drop=truth["drop"]["time"] is not None)
+        report, parts = rep.to_dict(), _parts(rep)
     except Exception as exc:  # noqa: BLE001 - a crash is a finding: counted, the run goes on
         return {"plan": plan, "rows": [], "seconds": time.perf_counter() - tic,
                 "sim_seconds": t_sim, "error": f"{type(exc).__name__}: {exc}"}
     rows = score(report, truth, plan)
+    for row in rows:
+        row["interval_parts"] = parts.get((row["channel"], row["side"]))
     if not plan.get("keep"):
         path.unlink(missing_ok=True)
         sitl.truth_path(path).unlink(missing_ok=True)
     return {"plan": plan, "rows": rows, "seconds": time.perf_counter() - tic,
             "sim_seconds": t_sim}
+
+
+def _parts(rep) -> dict:
+    """(channel, side) -> how its intervals were made (Identification.interval_parts)."""
+    out = {(c.name, "whole"): c.result.interval_parts for c in rep.channels
+           if c.result is not None}
+    for c in getattr(rep.drop_analysis, "channels", None) or []:
+        for side in ("pre", "post"):
+            r = getattr(c, side)
+            if not isinstance(r, str):
+                out[(c.name, side)] = r.interval_parts
+    return out
 
 
 def _expected(truth: dict, name: str, side: str) -> dict[str, float]:

@@ -9,8 +9,8 @@ state; the AR noise model when the residual is coloured). With two or more segme
 segment is left out once: the model fitted without it predicts it (`validation_fit_percent`),
 its own estimate is compared with the others' (a segment that disagrees is caught, and with
 three or more segments left out of the final fit), and the leave-one-out estimates give the
-segment jackknife variance. The 95 % interval is the wider of the model covariance's and the
-jackknife's (Student t with S - 1 degrees of freedom): never narrower than the evidence.
+segment jackknife variance. The 95 % intervals pool the model covariance with that evidence
+(mavid.identify.intervals); a lone segment's evidence is its two halves fitted apart.
 """
 
 from __future__ import annotations
@@ -24,6 +24,7 @@ from scipy import stats
 from mavid.errors import MavidError
 from mavid.identify import noise
 from mavid.identify.covariance import Z95
+from mavid.identify.intervals import halves_sd, model_dof, pooled_half, scatter_sd
 from mavid.identify.joint import (
     JointFit,
     criterion,
@@ -37,14 +38,6 @@ from mavid.identify.result import Identification, nrmse_fit
 from mavid.identify.trust import PARAMS, diverged, interval_checks, precision_check
 
 Window = tuple[np.ndarray, np.ndarray, np.ndarray]
-# A lone segment has no scatter of segments to measure: its model interval is widened by
-# this factor (single-segment model intervals cover ~85 % in gusts; x1.5 ~95 % on
-# `mavid bench wind --seed 1/2` flights, not the benchmark's seed 0).
-ONE_SEGMENT_WIDEN = 1.5
-# The joint model covariance alone under-covers in gusts (closed-loop corrections, noise
-# colour the AR model leaves): x this (seed 2 flights: 1.25 with the scatter scale and the
-# jackknife gives 92-99 % coverage at every level).
-MODEL_WIDEN = 1.25
 # A model fitted without a segment "predicts" it when its NRMSE fit there is at most this many
 # points below the joint model's (which saw it), both with the segment's trim and initial
 # state refitted: in gusty air the fit % itself is low for any model, the deficit is not.
@@ -129,7 +122,8 @@ def identify_segments(windows: list[Window], *, name: str = "data", input_hold: 
         e = ev[used[0]]
         res = _lone_result(_lone_fit(e.own, windows[used[0]], input_hold, max_delay, name),
                            ev)
-        _split_half(res, windows[used[0]], input_hold, max_delay, name)
+        _widen_by_halves(res, _split_half(res, windows[used[0]], input_hold, max_delay,
+                                          name))
         return res, ev
     data = [_problem(windows[i], input_hold) for i in used]
     # Backward elimination: the worst disagreeing segment leaves and the rest is refitted
@@ -151,7 +145,8 @@ def identify_segments(windows: list[Window], *, name: str = "data", input_hold: 
         return None, ev
     res = _result(data, jf, loo, [ev[i] for i in used], ev, windows, used)
     if len(used) == 1:  # the others disagreed with it
-        _split_half(res, windows[used[0]], input_hold, max_delay, name)
+        _widen_by_halves(res, _split_half(res, windows[used[0]], input_hold, max_delay,
+                                          name))
     return res, ev
 
 
@@ -199,28 +194,44 @@ def _free_delay(own: Identification, w: Window, hold: str, max_delay: float | No
 def _lone_result(own: Identification, all_ev: list[SegmentEvidence]) -> Identification:
     """The channel's result from its one usable segment: that segment's own fit (the
     same estimator, noise model included; a joint refit from it can only drift), its
-    intervals widened by ONE_SEGMENT_WIDEN: no scatter of segments to measure."""
+    intervals the model's with no evidence yet (Student t; the halves may widen them)."""
     half = {a: (getattr(own, f"{a}_ci")[1] - getattr(own, f"{a}_ci")[0]) / 2 for a in PARAMS}
-    wide = {a: ONE_SEGMENT_WIDEN * h for a, h in half.items()}
-    res = replace(own, warnings=list(own.warnings),
-                  **{f"{a}_ci": (getattr(own, a) - wide[a], getattr(own, a) + wide[a])
-                     for a in PARAMS})
+    res = replace(own, warnings=list(own.warnings))
     res.segments = [e.to_dict() for e in all_ev]
-    res.interval_parts = {"model": half, "S": 0, "half": wide}
+    res.interval_parts = {"model": half, "S": 0}
+    _set_intervals(res, None, 0)
     res.warn("one excitation segment only: no segment left out to validate on; "
-             f"intervals widened x{ONE_SEGMENT_WIDEN:g}", untrustworthy=False)
-    interval_checks(res)
+             "intervals from its own fit and its two halves", untrustworthy=False)
     return res
 
 
+def _set_intervals(res: Identification, evidence_sd: dict[str, float] | None,
+                   dof: int) -> None:
+    """res's T, zeta, k intervals: its model half-widths (interval_parts["model"]) pooled
+    with the evidence (mavid.identify.intervals), and the interval checks on them."""
+    parts = res.interval_parts
+    nu0 = model_dof(res.noise_model)
+    half = {a: pooled_half(parts["model"][a], None if evidence_sd is None
+                           else evidence_sd[a], dof, nu0) for a in PARAMS}
+    parts.update(evidence_sd=evidence_sd, evidence_dof=dof, model_dof=nu0, half=half)
+    for a in PARAMS:
+        v = getattr(res, a)
+        setattr(res, f"{a}_ci", (v - half[a], v + half[a]))
+    interval_checks(res)
 
 
+def _widen_by_halves(res: Identification, halves: list[tuple] | None) -> None:
+    """A lone segment's intervals pooled with what its two halves' estimates say."""
+    if halves is not None:
+        res.interval_parts["halves"] = [list(h) for h in halves]
+        _set_intervals(res, halves_sd(halves), 1)
 
 
 def _split_half(res: Identification, w: Window, hold: str, max_delay: float | None,
-                name: str) -> None:
+                name: str) -> list[tuple[float, float, float]] | None:
     """A lone segment earns trust on its own halves: each half fitted alone must agree with
-    the other (within the intervals) and the model of one must predict the other."""
+    the other (within the intervals) and the model of one must predict the other. Returns
+    the halves' (T, zeta, k), None when they cannot be fitted."""
     from mavid.identify import identify
 
     t, u, y = w
@@ -229,7 +240,7 @@ def _split_half(res: Identification, w: Window, hold: str, max_delay: float | No
     if min(h[0].size for h in halves) < 20 or t[mid - 1] - t[0] < MIN_HALF:
         res.warn("one excitation segment only, too short to split: trust cannot be earned on "
                  "data the fit did not see")
-        return
+        return None
     evs = []
     for h in halves:
         try:
@@ -240,7 +251,7 @@ def _split_half(res: Identification, w: Window, hold: str, max_delay: float | No
         if r is None or not (r.T > 0 and math.isfinite(r.fit_percent)):
             res.warn("one excitation segment only, and a half of it cannot be identified "
                      "alone: trust cannot be earned")
-            return
+            return None
         evs.append(SegmentEvidence(float(h[0][0]), float(h[0][-1]), own=r, used=True))
     with np.errstate(all="ignore"):
         jf, _ = _fit_with_evidence([_problem(h, hold) for h in halves], evs, max_delay)
@@ -252,6 +263,7 @@ def _split_half(res: Identification, w: Window, hold: str, max_delay: float | No
                  f"each other (predicted at {v}; max |z| "
                  f"{max(e.z for e in evs):.1f})")
     res.validation_fit_percent = float(np.mean([e.validation_fit_percent for e in evs]))
+    return [(e.own.T, e.own.zeta, e.own.k) for e in evs]
 
 
 
@@ -356,53 +368,37 @@ def _fit_with_evidence(data: list, evs: list[SegmentEvidence], max_delay: float 
     return jf, loo
 
 
-def _scatter_scale(est: dict[str, float], evs: list[SegmentEvidence]) -> dict[str, float]:
-    """Per parameter the Particle Data Group's scale factor sqrt(chi^2 / (n - 1)) of the
-    segments' own estimates around the joint one, each weighed by its own interval (>= 1;
-    1 with fewer than two usable segments)."""
-    out = {}
-    for a in PARAMS:
-        chi2, n = 0.0, 0
-        for e in evs:
-            lo, hi = getattr(e.own, f"{a}_ci")
-            v = ((hi - lo) / (2 * Z95)) ** 2
-            if math.isfinite(v) and v > 0:
-                chi2 += (getattr(e.own, a) - est[a]) ** 2 / v
-                n += 1
-        out[a] = max(1.0, math.sqrt(chi2 / (n - 1))) if n > 1 else 1.0
-    return out
-
-
 def _intervals(jf: JointFit, loo: list[JointFit], evs: list[SegmentEvidence]
                ) -> tuple[dict[str, tuple], list[str], dict]:
-    """95 % intervals of T, zeta, k (and the delay): the model covariance's x MODEL_WIDEN,
-    widened by the segments' scatter scale factor and to the segment jackknife's where
-    those are wider; or x ONE_SEGMENT_WIDEN for a lone segment."""
+    """95 % intervals of T, zeta, k (and the delay): the model covariance's pooled with the
+    segments' evidence, the wider of the jackknife's and the scatter's
+    (mavid.identify.intervals); a lone segment's model alone (its halves come later)."""
     T, zeta, k, delay = jf.params()
     var = jf.variances()
     notes: list[str] = []
     est = {"T": T, "zeta": zeta, "k": k}
-    half = {a: Z95 * math.sqrt(var[a]) if var[a] >= 0 else math.nan for a in PARAMS}
-    parts: dict = {"model": dict(half), "S": len(loo)}
+    model = {a: Z95 * math.sqrt(var[a]) if var[a] >= 0 else math.nan for a in PARAMS}
+    parts: dict = {"model": dict(model), "S": len(loo)}
     ok = [g for g in loo if g.theta[0] > 0]
     S = len(loo)
+    evidence, dof = None, 0
     if S >= 2:
-        scale = _scatter_scale(est, evs)
+        scale, sd = scatter_sd(est, [e.own for e in evs], {a: h / Z95 for a, h in
+                                                           model.items()})
         parts["scatter_scale"] = scale
-        half = {a: h * max(MODEL_WIDEN, scale[a]) for a, h in half.items()}
-    if S >= 2 and len(ok) == S:
-        vals = np.array([g.params()[:3] for g in ok])
-        jack = (S - 1) / S * np.sum((vals - vals.mean(axis=0)) ** 2, axis=0)
-        parts["jack_sd"] = {a: math.sqrt(jack[i]) for i, a in enumerate(PARAMS)}
-        for i, a in enumerate(PARAMS):
-            # the normal quantile: with two or three segments Student's t (12.7 for one
-            # degree of freedom) made intervals 100 % wide in calm air
-            half[a] = max(half[a], Z95 * math.sqrt(jack[i]))
+        evidence, dof = sd, S - 1
+        if len(ok) == S:
+            vals = np.array([g.params()[:3] for g in ok])
+            jack = (S - 1) / S * np.sum((vals - vals.mean(axis=0)) ** 2, axis=0)
+            parts["jack_sd"] = {a: math.sqrt(jack[i]) for i, a in enumerate(PARAMS)}
+            evidence = {a: max(sd[a], parts["jack_sd"][a]) for a in PARAMS}
     elif S == 0:
         notes.append("one excitation segment only: no segment left out to validate on; "
-                     f"intervals widened x{ONE_SEGMENT_WIDEN:g}")
-        half = {a: h * ONE_SEGMENT_WIDEN for a, h in half.items()}
-    parts["half"] = dict(half)
+                     "intervals from the model and the segment's two halves")
+    nu0 = model_dof(noise.describe(jf.noise))
+    half = {a: pooled_half(model[a], None if evidence is None else evidence[a], dof, nu0)
+            for a in PARAMS}
+    parts.update(evidence_sd=evidence, evidence_dof=dof, model_dof=nu0, half=dict(half))
     cis = {a: (est[a] - half[a], est[a] + half[a]) for a in PARAMS}
     dv = jf.extra.get("delay_var", var["delay"])
     cis["delay"] = ((delay - Z95 * math.sqrt(dv), delay + Z95 * math.sqrt(dv))

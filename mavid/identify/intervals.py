@@ -1,0 +1,96 @@
+"""95 % intervals of a segmented fit: the model covariance pooled with the segments' evidence.
+
+Two estimates of each parameter's variance are at hand. The model covariance (SRIVC/RIVC,
+inflated for coloured residuals) is precise but rests on the noise model: in gusty air it
+is too narrow (the disturbance is slow, few independent samples per segment, and the
+fitted model absorbs part of it). The segments' evidence is model-free but, with two or
+three segments, has one or two degrees of freedom: taking the wider of the two (the rule
+before) made calm intervals cover 99 % where the model alone covers 92-95 %.
+
+So they are pooled as a conjugate (scaled inverse-chi^2) prior and a sample variance are:
+the model variance counts as nu0 degrees of freedom (MODEL_DOF when the noise had to be
+modelled, WHITE_DOF when the residual was white), the evidence as its own,
+
+    var = (nu0 * var_model + dof * var_evidence) / (nu0 + dof),
+    half = t_{0.975, nu0 + dof} * sqrt(var),
+
+never narrower than the model covariance's own 1.96 sigma; and where the evidence
+contradicts the model variance (F test, var_evidence / var_model above its upper
+CONTRADICT_ALPHA point on (dof, nu0) degrees of freedom: the model's covariance is wrong
+here, e.g. a lone segment whose halves disagree in calm air), never narrower than the
+evidence's own 1.96 sigma either. The evidence is, with two or more
+segments, the wider of the segment jackknife's variance and the segments' scatter around the
+joint estimate (the Particle Data Group's scale factor, in units of the model variance);
+for a lone segment, its two halves fitted apart ((theta_1 - theta_2)^2 / 4, one degree of
+freedom: the jackknife of two halves); with no evidence at all, the model alone with Student
+t at nu0 degrees of freedom (x1.31 at 5).
+"""
+
+from __future__ import annotations
+
+import math
+
+from scipy import stats
+
+from mavid.identify.covariance import Z95
+
+PARAMS = ("T", "zeta", "k")
+# What the model covariance is worth, in degrees of freedom of segment evidence, when the
+# noise had to be modelled (an AR model: coloured residuals, slow disturbances, few
+# independent samples) and when the residual was white (the covariance's assumptions hold:
+# in calm air the model alone covers 92-96 %). Calibrated on `mavid bench wind --seed 1/2`
+# and `mavid bench gusts --seed 5/6` (not the benchmarks' seed 0).
+MODEL_DOF = 5
+WHITE_DOF = 30
+# Level of the F test by which the segments' evidence overrules the model variance.
+CONTRADICT_ALPHA = 0.05
+
+
+def model_dof(noise_model: str) -> int:
+    """MODEL_DOF for a fit with an AR noise model, WHITE_DOF for a white residual."""
+    return WHITE_DOF if noise_model == "white" else MODEL_DOF
+
+
+def pooled_half(model_half: float, evidence_sd: float | None, dof: int,
+                prior_dof: int = MODEL_DOF) -> float:
+    """95 % half-width [parameter units] of the model covariance's (`model_half`, 1.96
+    sigma, worth `prior_dof` degrees of freedom) pooled with evidence of standard deviation
+    `evidence_sd` on `dof` degrees of freedom (none: dof 0 or a non-finite sd)."""
+    m = model_half / Z95
+    if not math.isfinite(m):
+        return math.nan
+    if evidence_sd is None or not math.isfinite(evidence_sd) or dof <= 0:
+        dof, e2 = 0, 0.0
+    else:
+        e2 = evidence_sd * evidence_sd
+    var = (prior_dof * m * m + dof * e2) / (prior_dof + dof)
+    half = max(model_half, float(stats.t.isf(0.025, prior_dof + dof)) * math.sqrt(var))
+    if dof > 0 and e2 > m * m * float(stats.f.isf(CONTRADICT_ALPHA, dof, prior_dof)):
+        half = max(half, Z95 * math.sqrt(e2))
+    return half
+
+
+def scatter_sd(est: dict[str, float], owns: list, model_sd: dict[str, float]
+               ) -> tuple[dict[str, float], dict[str, float]]:
+    """Per parameter the Particle Data Group's scale factor sqrt(chi^2 / (n - 1)) of the
+    segments' own estimates (`owns`: Identifications) around the joint one `est`, each
+    weighed by its own interval (>= 1; 1 with fewer than two usable segments), and the
+    standard deviation it implies: scale x the model's."""
+    scale = {}
+    for a in PARAMS:
+        chi2, n = 0.0, 0
+        for r in owns:
+            lo, hi = getattr(r, f"{a}_ci")
+            v = ((hi - lo) / (2 * Z95)) ** 2
+            if math.isfinite(v) and v > 0:
+                chi2 += (getattr(r, a) - est[a]) ** 2 / v
+                n += 1
+        scale[a] = max(1.0, math.sqrt(chi2 / (n - 1))) if n > 1 else 1.0
+    return scale, {a: scale[a] * model_sd[a] for a in PARAMS}
+
+
+def halves_sd(halves: list[tuple[float, float, float]]) -> dict[str, float]:
+    """The standard deviation of a whole segment's estimate that its two halves' estimates
+    (T, zeta, k each) imply: |theta_1 - theta_2| / 2."""
+    (a1, a2) = halves
+    return {a: abs(x - y) / 2 for a, x, y in zip(PARAMS, a1, a2, strict=True)}
