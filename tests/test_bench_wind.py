@@ -58,6 +58,8 @@ def test_scoring_uses_units_signs_and_the_drop_sides():
     s = summarise(rows, [1.0])
     assert s["fits"] == 2 and s["bad"] == 1 and s["bad_trusted"] == 1
     assert s["T_coverage_pct"] == 50.0
+    assert s["trusted_T_median_pct"] == pytest.approx(12.5)  # both trusted: 0 and 25 %
+    assert s["trusted_T_max_pct"] == pytest.approx(25.0)
     assert any("trusted" in m for m in meets("calm", s))
 
 

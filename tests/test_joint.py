@@ -253,8 +253,8 @@ def test_a_joint_interval_is_widened_by_the_segments_scatter():
 def test_pooled_interval_weighs_the_model_against_the_segments_evidence():
     """The model covariance counts MODEL_DOF degrees of freedom: no evidence gives Student t
     on them, evidence as wide as the model changes nothing but the quantile, wide evidence
-    widens (all the way to its own with many segments), evidence that contradicts the model (F test) is a
-    floor, and the result is never below the model's 1.96 sigma."""
+    widens (all the way to its own with many segments), evidence that contradicts the model
+    (F test) is a floor, and the result is never below the model's 1.96 sigma."""
     from mavid.identify.covariance import Z95
     from mavid.identify.intervals import MODEL_DOF, pooled_half
 

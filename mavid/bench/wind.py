@@ -199,6 +199,13 @@ def summarise(rows: list[dict], seconds: list[float]) -> dict:
         out[f"{p}_coverage_pct"] = (100.0 * float(np.mean([r[f"{p}_covered"] for r in rows]))
                                     if rows else math.nan)
     out["trusted"] = sum(r["trustworthy"] for r in rows)
+    # the same figures over the trusted fits only (what a user who heeds the verdict relies
+    # on); the counting above, over every fit, is the issue's
+    for p in PARAMS:
+        e = np.array([r[f"{p}_err"] for r in rows if r["trustworthy"]
+                      and r[f"{p}_err"] is not None]) * 100
+        out[f"trusted_{p}_median_pct"] = float(np.median(e)) if e.size else math.nan
+        out[f"trusted_{p}_max_pct"] = float(np.max(e)) if e.size else math.nan
     out["bad_trusted"] = sum(1 for r in rows if r["trustworthy"]
                              and (r["max_err"] is None or r["max_err"] > BAD))
     out["bad"] = sum(1 for r in rows if r["max_err"] is None or r["max_err"] > BAD)
@@ -277,6 +284,16 @@ def print_tables(summ: dict, n: int, wall: float) -> None:
                   f"{s['seconds_per_flight']:.0f}")
     c.add_row("target", "90-98", "90-98", "90-98", "", "", "0", "", style="dim")
     out.print(c)
+    tr = Table(title="Relative error [%] of the trusted fits only (median / max)")
+    tr.add_column("level")
+    tr.add_column("trusted", justify="right")
+    for p in PARAMS:
+        tr.add_column(f"{p} med", justify="right")
+        tr.add_column(f"{p} max", justify="right")
+    for level, s in summ.items():
+        tr.add_row(level, str(s["trusted"]), *(f"{s[f'trusted_{p}_{w}_pct']:.1f}"
+                                              for p in PARAMS for w in ("median", "max")))
+    out.print(tr)
     for level, s in summ.items():
         miss = meets(level, s)
         if s.get("failed_flights"):
