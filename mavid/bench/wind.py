@@ -114,16 +114,31 @@ def fly(plan: dict, directory: str) -> dict:
     t_sim = time.perf_counter() - tic
     try:
         # Without a drop the channel results do not depend on the drop report: skip its search.
-        report = analyze_log(path, drop=truth["drop"]["time"] is not None).to_dict()
+        rep = analyze_log(path, drop=truth["drop"]["time"] is not None)
+        report, parts = rep.to_dict(), _parts(rep)
     except Exception as exc:  # noqa: BLE001 - a crash is a finding: counted, the run goes on
         return {"plan": plan, "rows": [], "seconds": time.perf_counter() - tic,
                 "sim_seconds": t_sim, "error": f"{type(exc).__name__}: {exc}"}
     rows = score(report, truth, plan)
+    for row in rows:
+        row["interval_parts"] = parts.get((row["channel"], row["side"]))
     if not plan.get("keep"):
         path.unlink(missing_ok=True)
         sitl.truth_path(path).unlink(missing_ok=True)
     return {"plan": plan, "rows": rows, "seconds": time.perf_counter() - tic,
             "sim_seconds": t_sim}
+
+
+def _parts(rep) -> dict:
+    """(channel, side) -> how its intervals were made (Identification.interval_parts)."""
+    out = {(c.name, "whole"): c.result.interval_parts for c in rep.channels
+           if c.result is not None}
+    for c in getattr(rep.drop_analysis, "channels", None) or []:
+        for side in ("pre", "post"):
+            r = getattr(c, side)
+            if not isinstance(r, str):
+                out[(c.name, side)] = r.interval_parts
+    return out
 
 
 def _expected(truth: dict, name: str, side: str) -> dict[str, float]:
@@ -184,6 +199,13 @@ def summarise(rows: list[dict], seconds: list[float]) -> dict:
         out[f"{p}_coverage_pct"] = (100.0 * float(np.mean([r[f"{p}_covered"] for r in rows]))
                                     if rows else math.nan)
     out["trusted"] = sum(r["trustworthy"] for r in rows)
+    # the same figures over the trusted fits only (what a user who heeds the verdict relies
+    # on); the counting above, over every fit, is the issue's
+    for p in PARAMS:
+        e = np.array([r[f"{p}_err"] for r in rows if r["trustworthy"]
+                      and r[f"{p}_err"] is not None]) * 100
+        out[f"trusted_{p}_median_pct"] = float(np.median(e)) if e.size else math.nan
+        out[f"trusted_{p}_max_pct"] = float(np.max(e)) if e.size else math.nan
     out["bad_trusted"] = sum(1 for r in rows if r["trustworthy"]
                              and (r["max_err"] is None or r["max_err"] > BAD))
     out["bad"] = sum(1 for r in rows if r["max_err"] is None or r["max_err"] > BAD)
@@ -262,6 +284,16 @@ def print_tables(summ: dict, n: int, wall: float) -> None:
                   f"{s['seconds_per_flight']:.0f}")
     c.add_row("target", "90-98", "90-98", "90-98", "", "", "0", "", style="dim")
     out.print(c)
+    tr = Table(title="Relative error [%] of the trusted fits only (median / max)")
+    tr.add_column("level")
+    tr.add_column("trusted", justify="right")
+    for p in PARAMS:
+        tr.add_column(f"{p} med", justify="right")
+        tr.add_column(f"{p} max", justify="right")
+    for level, s in summ.items():
+        tr.add_row(level, str(s["trusted"]), *(f"{s[f'trusted_{p}_{w}_pct']:.1f}"
+                                              for p in PARAMS for w in ("median", "max")))
+    out.print(tr)
     for level, s in summ.items():
         miss = meets(level, s)
         if s.get("failed_flights"):
