@@ -18,12 +18,12 @@ never narrower than the model covariance's own 1.96 sigma; and where the evidenc
 contradicts the model variance (F test, var_evidence / var_model above its upper
 CONTRADICT_ALPHA point on (dof, nu0) degrees of freedom: the model's covariance is wrong
 here, e.g. a lone segment whose halves disagree in calm air), never narrower than the
-evidence's own 1.96 sigma either. The evidence is, with two or more
-segments, the wider of the segment jackknife's variance and the segments' scatter around the
-joint estimate (the Particle Data Group's scale factor, in units of the model variance);
-for a lone segment, its two halves fitted apart ((theta_1 - theta_2)^2 / 4, one degree of
-freedom: the jackknife of two halves); with no evidence at all, the model alone with Student
-t at nu0 degrees of freedom (x1.31 at 5).
+evidence's own 1.96 sigma either. The evidence is, with two or more segments, the wider of
+the segment jackknife's variance and the segments' scatter around the joint estimate (the
+Particle Data Group's scale factor, in units of the model variance); for a lone segment,
+its two halves fitted apart ((theta_1 - theta_2)^2 / 4, one degree of freedom: the
+jackknife of two halves); with no evidence at all, the model alone with Student t at nu0
+degrees of freedom (x1.31 at 5).
 """
 
 from __future__ import annotations
