@@ -253,6 +253,7 @@ def identify_channel(name: str, ch: Channel | ChannelError, *, t0: float | None 
                          f"the channel's data ({ch.t[0]:.1f}-{ch.t[-1]:.1f} s)")
             return out
         segs = [(float(lo), float(hi))]
+        ch = _with_window_info(ch, segs[0], out)
     else:
         segs = list(ch.segments)
         if not segs:
@@ -305,6 +306,21 @@ def identify_channel(name: str, ch: Channel | ChannelError, *, t0: float | None 
     out.segment = getattr(ch, "segment_info", {}).get(info.get(id(best)))
     out.n_agree = sum(1 for r in ok if _agrees(r, best))
     return out
+
+
+def _with_window_info(ch: Channel, seg: tuple[float, float], out: ChannelResult) -> Channel:
+    """The channel with the mode/link of a user's window as its one segment's info, so the
+    window's fit carries mode and expected_k and is judged against them like a segment's."""
+    from dataclasses import replace
+
+    from mavid.modes.gate import window_info
+
+    if getattr(ch, "sample_links", None) is None:
+        return ch
+    info, why = window_info(ch, *seg)
+    if why:
+        out.warnings.append(why)
+    return ch if info is None else replace(ch, segment_info={seg: info})
 
 
 def _side_of(seg: tuple[float, float], split: float | None) -> str:

@@ -155,3 +155,37 @@ def test_log171_acro_rate_channels_beside_acro_rp_p(refdata):
     assert 0.5 <= roll["k"] / roll["expected_k"] <= 1.0  # ACRO_RP_EXPO 0.3 lowers small sticks
     pitch = rows["pitch_rate"]
     assert pitch["k"] is None and "never for the 1 s of valid data" in pitch["why"]
+
+
+def test_a_users_window_carries_its_mode_and_expected_k(tmp_path):
+    """--t0/--t1 fits a window, not a found segment: it still gets the mode it was flown in
+    and the parameters' expected_k, and is judged against them like a segment."""
+    starts = [5.0 + 6.0 * i for i in range(9)]
+    path = tmp_path / "acro.tlog"
+    _acro_tlog(path, lambda t: np.zeros(t.size), lambda t: _flips(t, starts, 0.5))
+    from mavid.analysis import identify_channel
+
+    res = identify_channel("pitch_rate", _channels(path)["pitch_rate"], t0=4.0, t1=20.0)
+    d = res.to_dict()
+    assert d["mode"] == "ACRO" and d["expected_k"] == pytest.approx(ACRO_RP_P * 45.0)
+    assert res.result.k == pytest.approx(ACRO_RP_P * 45.0, rel=0.1)
+
+
+def test_log171_pitch_rate_in_a_users_acro_window(refdata):
+    """The pitch manoeuvre that is too short for a segment, fitted in a window the user
+    names: ACRO, k beside ACRO_RP_P x 45 (within the 2x plausibility band), not trusted
+    (one short window: nothing to validate it on)."""
+    from mavid.analysis import identify_channel
+
+    log = load(refdata / "dronekit-la-testdata__log171.bin")
+    ch = extract_channels(log, ["pitch_rate"])["pitch_rate"]
+    res = identify_channel("pitch_rate", ch, t0=224.5, t1=225.5)
+    d = res.to_dict()
+    assert d["mode"] == "ACRO" and d["expected_k"] == pytest.approx(8 * 45)
+    assert 0.5 <= res.result.k / d["expected_k"] <= 1.0
+    assert not res.result.trustworthy
+    # a window over the LOITER -> ACRO switch says whose mode it was judged by
+    ch = extract_channels(log, ["yaw_rate"])["yaw_rate"]
+    res = identify_channel("yaw_rate", ch, t0=195.0, t1=215.0)
+    assert res.to_dict()["mode"] == "LOITER"
+    assert any("spans the modes ACRO, LOITER" in w for w in res.warnings)

@@ -111,6 +111,7 @@ def gate_channel(ch, ctx: Context, params: dict, sticks: dict[str, tuple], *,
     """Narrow one Channel (in place) to its link modes and airborne time; segments again.
     The mavid SITL's channels are independent plants (sitl/plant.py): no coupling check."""
     links, idx = _links_on_grid(ctx, ch.name, params, ch.t)
+    ch.sample_links = (links, idx)
     ok_mode = np.array([lk is not None and lk.is_link for lk in links])
     in_mode = ok_mode[idx]
     cut = np.r_[False, idx[1:] != idx[:-1]]  # a mode change ends a segment
@@ -145,6 +146,23 @@ def gate_channel(ch, ctx: Context, params: dict, sticks: dict[str, tuple], *,
         lk = links[int(idx[np.flatnonzero(m)[0]])]
         ch.segments.append(seg)
         ch.segment_info[seg] = SegmentInfo(lk.mode if lk else "unknown", lk)
+
+
+def window_info(ch, lo: float, hi: float) -> tuple[SegmentInfo | None, str]:
+    """The mode and link of a user's analysis window [lo, hi] (s, channel time), and a
+    warning ('' for none) when its valid samples span several modes (the first is taken)."""
+    if ch.sample_links is None:
+        return None, ""
+    links, idx = ch.sample_links
+    m = (ch.t >= lo) & (ch.t <= hi) & ch.valid
+    used = [int(i) for i in np.unique(idx[m]) if links[int(i)] is not None]
+    if not used:
+        return None, ""
+    lk = links[used[0]]
+    many = sorted({links[i].mode for i in used})
+    why = (f"the window spans the modes {', '.join(many)}: mode and expected_k are "
+           f"those of {lk.mode}" if len(many) > 1 else "")
+    return SegmentInfo(lk.mode, lk), why
 
 
 def _uncoupled(ch, seg: tuple[float, float], others: dict[str, np.ndarray], own: str | None,
