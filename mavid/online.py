@@ -193,7 +193,7 @@ class OnlineEstimator:
             return
         self.t_last = t
         yd, ud = y - self.y_ref, u - self.u_ref
-        if h != self._h:
+        if abs(h - self._h) > 1e-9 * h:  # a new step, not float noise of the same one
             self._coef = filter_coefficients(c.bandwidth, h)
             self._h = h
             self._lam_f = math.exp(-h / c.forgetting_time)

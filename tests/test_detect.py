@@ -126,7 +126,7 @@ def test_online_detector_is_constant_memory():
     t, u, y = flight(4, None, duration=30.0)
     for s in zip(t, u, y, strict=True):
         det.update(*s)
-    assert len(det._line) <= int(0.06 / 0.02) + 1
+    assert len(det.delay.line) <= int(0.06 / 0.02) + 1
 
 
 # -- SITL -------------------------------------------------------------------------------------

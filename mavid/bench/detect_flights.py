@@ -15,7 +15,8 @@ sequence of manoeuvres separated by rests with the stick centred):
 Air (`gusts`): "calm" (or False); "ou" (or True): per axis a first-order (Ornstein-Uhlenbeck)
 disturbance with 1 s correlation time and std 0.05 stick added to the stick the plant sees
 (the log records the pilot's stick only); "dryden": the SITL's own wind (sitl.wind), moderate
-Dryden turbulence with a 6 m/s mean wind from the west, at every channel's plant input.
+Dryden turbulence with a 6 m/s mean wind from the west, at every channel's plant input
+("dryden-light", "dryden-severe": the same wind with light or severe turbulence).
 A drop releases the payload silently at t_event; a pick-up starts with no payload and loads
 the scenario's payload at t_event (T rises, the wrong way for a drop).
 """
@@ -29,7 +30,9 @@ from pathlib import Path
 import numpy as np
 
 INPUTS = ("steps", "chirps", "mixed")
-AIRS = ("calm", "ou", "dryden")
+AIRS = ("calm", "ou", "dryden", "dryden-light", "dryden-severe")
+#: Dryden turbulence level (sitl.wind) of each Dryden air case.
+TURBULENCE = {"dryden": "moderate", "dryden-light": "light", "dryden-severe": "severe"}
 AXES = ("roll", "pitch", "throttle")
 RATE = 50.0  # Hz of the scripted stick rows
 GUST_STD = 0.05  # stick units
@@ -164,8 +167,8 @@ def fly(spec: FlightSpec, path: str | Path) -> dict:
         ap.dyn.step = _Plant(ap, spec, np.random.default_rng(rng.integers(2**63)), payload)
 
     over: dict = {"payload_mass": 0.0} if spec.event == "pickup" else {}
-    if spec.air == "dryden":
-        over["wind"] = WindSpec(speed=6.0, direction=270.0, turbulence="moderate")
+    if spec.air in TURBULENCE:
+        over["wind"] = WindSpec(speed=6.0, direction=270.0, turbulence=TURBULENCE[spec.air])
     flight = sitl.simulate(base, seed=spec.seed, path=path, duration=spec.duration,
                            keep_arrays=False, pilot="none", setup=setup,
                            drop_event_in_log=False, **over)

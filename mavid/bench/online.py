@@ -9,6 +9,11 @@ with the batch estimate, and the drop detector on lockstep SITL flights.
 3. Detection: drop time error of the offline detector (scan + refinement) on silent drops
    (scripted sticks across the drop, and the bundled silent-drop pilot), its statistic on
    flights without a drop against the threshold.
+4. With --flights N: live's online cue on mavid bench detect's SITL flights (the same seeds,
+   drop times and input types; mavid.bench.online_flights), replayed through live's own path:
+   false alarms per hour in calm and light / moderate / severe Dryden air, detection rate and
+   delay on silent drops, the alarm's reading on pick-ups, alarms on the real logs; the
+   previous cue (mavid.bench.online_glr) beside it. --json: one object for machines.
 """
 
 from __future__ import annotations
@@ -28,22 +33,36 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="samples for the timing (default 50000)")
     parser.add_argument("--seeds", type=int, default=3, help="SITL seeds per case (default 3)")
     parser.add_argument("--no-sitl", action="store_true", help="timing only")
+    parser.add_argument("--flights", type=int, default=0,
+                        help="with N > 0: only the online cue on mavid bench detect's flights, "
+                             "N drop flights per case (no-drop: max(10, N/3) per case)")
+    parser.add_argument("--air", default="calm,dryden-light,dryden,dryden-severe",
+                        help="airs of the no-drop flights (mavid.bench.detect_flights.AIRS)")
+    parser.add_argument("--drop-air", default="calm,dryden",
+                        help="airs of the drop and pick-up flights")
+    parser.add_argument("--seed", type=int, default=0, help="first seed (as bench detect)")
+    parser.add_argument("--jobs", type=int, default=2, help="worker processes (default 2)")
+    parser.add_argument("--json", action="store_true", help="one JSON object")
 
 
-def _state_numbers(est) -> int:
-    """Scalars that the estimator keeps between samples (what the firmware mirror stores)."""
-    n = 0
-    for k, v in vars(est).items():
-        if k in ("cfg", "_coef"):
-            continue
-        if isinstance(v, float | int | bool):
-            n += 1
-        elif isinstance(v, list):
-            n += len(v)
-    return n
+def _state_numbers(obj) -> int:
+    """Scalars that an estimator or detector keeps between samples (what a firmware mirror
+    would store): numbers in its attributes, lists, deques and sub-objects (not its config
+    nor cached step coefficients)."""
+    if isinstance(obj, bool | int | float):
+        return 1
+    if obj is None or isinstance(obj, str):
+        return 0
+    if isinstance(obj, list | tuple) or type(obj).__name__ == "deque":
+        return sum(_state_numbers(v) for v in obj)
+    if hasattr(obj, "__dict__"):
+        return sum(_state_numbers(v) for k, v in vars(obj).items()
+                   if k not in ("cfg", "_coef", "_step", "alarms", "delta", "cov"))
+    return 0
 
 
 def timing(n: int) -> list[tuple[str, float, str]]:
+    from mavid.bench.online_glr import GLRConfig, GLRDetector
     from mavid.detect import DetectorConfig, OnlineChangeDetector
     from mavid.model import SecondOrder
     from mavid.online import OnlineEstimator
@@ -69,14 +88,17 @@ def timing(n: int) -> list[tuple[str, float, str]]:
         est.estimate()
     rows.append(("OnlineEstimator.estimate (4x4 solve + CIs)", (time.perf_counter_ns() - t0) / m,
                  "per read-out, not per sample"))
-    det = OnlineChangeDetector(DetectorConfig(bandwidth=4.0, delay=0.06))
-    t0 = time.perf_counter_ns()
-    for a, b, c in zip(tl, ul, yl, strict=True):
-        det.update(a, b, c)
-    ns = (time.perf_counter_ns() - t0) / n
-    nd = _state_numbers(det.ref) + _state_numbers(det.cur) + 2 * len(det._line) + 6
-    rows.append(("OnlineChangeDetector.update (GLR every 0.1 s)", ns,
-                 f"{nd} numbers = {8 * nd} B (delay line {len(det._line)} samples)"))
+    for label, det in (("previous cue: LS GLR (bench.online_glr)",
+                        GLRDetector(GLRConfig(bandwidth=4.0, delay=0.06))),
+                       ("OnlineChangeDetector (whitened Wald)",
+                        OnlineChangeDetector(DetectorConfig(bandwidth=4.0, delay=0.06)))):
+        t0 = time.perf_counter_ns()
+        for a, b, c in zip(tl, ul, yl, strict=True):
+            det.update(a, b, c)
+        ns = (time.perf_counter_ns() - t0) / n
+        nd = _state_numbers(det)
+        rows.append((f"{label}.update", ns, f"{nd} numbers = {8 * nd} B (delay line "
+                                             f"{len(det.delay.line)} samples)"))
     return rows
 
 
@@ -149,8 +171,56 @@ def detection(folder: Path, seeds: int) -> list[tuple]:
     return rows
 
 
+def flights_section(args: argparse.Namespace) -> int:
+    """Section 4: the online cue on SITL flights and real logs (see module docstring)."""
+    import json
+    import sys
+    from concurrent.futures import ProcessPoolExecutor
+
+    from mavid.bench import online_flights as of
+    from mavid.bench.detect import LOG_SUFFIXES, REFDATA
+    from mavid.bench.detect_flights import AIRS
+
+    airs = tuple(a.strip() for a in args.air.split(",") if a.strip())
+    drop_airs = tuple(a.strip() for a in args.drop_air.split(",") if a.strip())
+    bad = [a for a in airs + drop_airs if a not in AIRS]
+    if bad:
+        print(f"mavid bench online: error: --air/--drop-air: unknown {', '.join(bad)} "
+              f"(choose from {', '.join(AIRS)})", file=sys.stderr)
+        return 2
+    tic = time.perf_counter()
+    timing_rows = timing(min(args.samples, 20_000))
+    real_paths = sorted(str(p) for p in REFDATA.glob("*") if p.suffix.lower() in LOG_SUFFIXES)
+    with tempfile.TemporaryDirectory(prefix="mavid-bench-online-") as folder:
+        todo = of.jobs(args.flights, args.seed, folder, airs, drop_airs)
+        rows = []
+        with ProcessPoolExecutor(max_workers=max(1, args.jobs)) as pool:
+            for i, r in enumerate(pool.map(of.run_flight, todo, chunksize=1), 1):
+                rows.append(r)
+                if i % 10 == 0 or i == len(todo):
+                    print(f"  {i}/{len(todo)} flights ({time.perf_counter() - tic:.0f} s)",
+                          file=sys.stderr, flush=True)
+            real = list(pool.map(of.real_log, real_paths))
+    summary = of.summarise(rows)
+    if args.json:
+        print(json.dumps({"timing": [{"what": w, "ns": ns, "state": st}
+                                     for w, ns, st in timing_rows],
+                          "summary": summary, "real_logs": real, "flights": rows,
+                          "seconds": time.perf_counter() - tic}))
+        return 0
+    print(f"mavid bench online --flights {args.flights} (mavid bench detect's flights, "
+          f"{time.perf_counter() - tic:.0f} s)")
+    for w, ns, st in timing_rows:
+        print(f"{w[:44]:44s} {ns / 1000:6.1f} us  {st[:26]}")
+    print(of.tables(summary, real))
+    return 0
+
+
 def run(args: argparse.Namespace) -> int:
     from rich.table import Table
+
+    if args.flights > 0:
+        return flights_section(args)
 
     from mavid.console import console
     from mavid.detect import DEFAULT_THRESHOLD

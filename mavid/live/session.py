@@ -72,6 +72,11 @@ REQUEST_EVERY = 3.0  # s between (at most REQUEST_TRIES) requests of the vehicle
 REQUEST_TRIES = 3
 
 
+def new_detector(name: str) -> OnlineChangeDetector:
+    """The online change detector live runs on channel `name` (its cue for the offline search)."""
+    return OnlineChangeDetector(DetectorConfig(bandwidth=BANDWIDTH[name]))
+
+
 @dataclass
 class ChannelState:
     """One channel's estimator and detector (the samples are kept by the extractor)."""
@@ -130,7 +135,7 @@ class LiveSession:
     def _new_state(self, name: str) -> ChannelState:
         lam = BANDWIDTH[name]
         est = OnlineEstimator(OnlineConfig(bandwidth=lam, forgetting_time=self.forgetting_time))
-        return ChannelState(name, est, OnlineChangeDetector(DetectorConfig(bandwidth=lam)))
+        return ChannelState(name, est, new_detector(name))
 
     def vehicle(self) -> dict | None:
         """The chosen vehicle {sysid, compid, type} or None before its first heartbeat."""
