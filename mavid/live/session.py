@@ -34,7 +34,9 @@ restart, a drop report already made is kept. Rows carry analyze's trust rules
 Drop: a release the vehicle confirms (an accepted COMMAND_ACK of a release command aimed at it,
 dated by the command, or a release STATUSTEXT from it) gives the time; otherwise an online alarm
 (mavid.detect.OnlineChangeDetector) triggers the offline search over the buffered samples
-(mavid.drop.detect_drop), which confirms it and places it.
+(mavid.drop.detect_drop), which confirms it and places it; while a channel's online test is
+still learning its reference (its first ~30 s of excitation) the search runs every
+WARMUP_EVERY s instead.
 """
 
 from __future__ import annotations
@@ -66,6 +68,8 @@ from mavid.online import NOT_IDENTIFIABLE, OnlineConfig, OnlineEstimator
 BANDWIDTH = {"roll": 4.0, "pitch": 4.0, "yaw_rate": 6.0, "altitude": 1.2, "climb_rate": 1.5,
              "vx": 1.3, "vy": 1.3, "roll_rate": 6.0, "pitch_rate": 6.0}
 CONFIRM_EVERY = 5.0  # s between offline confirmations of online alarms
+WARMUP_EVERY = 10.0  # s between offline searches while an excited channel's cue has no reference
+WARMUP_LIMIT = 90.0  # s of a channel's samples after which its cue alone triggers searches
 MIN_SAMPLES = 20  # samples of a channel before it goes into a drop report
 PRELOCK = 5000  # messages kept from before the vehicle's first HEARTBEAT
 REQUEST_EVERY = 3.0  # s between (at most REQUEST_TRIES) requests of the vehicle's identity
@@ -89,6 +93,7 @@ class ChannelState:
     n_gated: int = 0  # samples left out: not a link in the mode, not airborne, a transient
     n_excited: int = 0  # samples the estimator took (stick moving, past its warm-up)
     t_last: list[float] | None = None  # the last sample times [s] (the sample step)
+    t_first: float | None = None  # the first sample's time [s]
 
 
 class LiveSession:
@@ -234,11 +239,22 @@ class LiveSession:
             st.n += 1
             st.n_excited += not st.est.gated
             st.t_last = (st.t_last or [])[-49:] + [t]
+            st.t_first = t if st.t_first is None else st.t_first
             if self.detect and self.drop_t is None and st.det.update(t, u, y) is not None:
                 self._pending_alarm = True
-        if self._pending_alarm and self.drop_t is None and \
-                self.x.t_boot - self._last_confirm >= CONFIRM_EVERY:
+        if self.detect and self.drop_t is None and (
+                self._pending_alarm and self.x.t_boot - self._last_confirm >= CONFIRM_EVERY
+                or self._warming() and self.x.t_boot - self._last_confirm >= WARMUP_EVERY):
             self._confirm(events)
+
+    def _warming(self) -> bool:
+        """Some channel took excited samples but its online test has no reference yet (the
+        first ~30 s of excitation; at most WARMUP_LIMIT s of a channel's samples): then the
+        offline search runs every WARMUP_EVERY s."""
+        t = self.x.t_boot
+        return any(st.n_excited > 0 and not getattr(st.det, "ready", True)
+                   and st.t_first is not None and t - st.t_first < WARMUP_LIMIT
+                   for st in self.channels.values())
 
     def _gate(self, name: str, t: float) -> ChannelState | None:
         """The channel's state when its sample at t [s] is to be fed (mavid.modes.live: a
