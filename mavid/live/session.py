@@ -249,11 +249,12 @@ class LiveSession:
 
     def _warming(self) -> bool:
         """Some channel took excited samples but its online test has no reference yet (the
-        first ~30 s of excitation; at most WARMUP_LIMIT s of a channel's samples): then the
-        offline search runs every WARMUP_EVERY s."""
+        first ~30 s of excitation; from WARMUP_EVERY to WARMUP_LIMIT s of a channel's samples:
+        less could not hold a change the search can see): then the offline search runs every
+        WARMUP_EVERY s."""
         t = self.x.t_boot
         return any(st.n_excited > 0 and not getattr(st.det, "ready", True)
-                   and st.t_first is not None and t - st.t_first < WARMUP_LIMIT
+                   and st.t_first is not None and WARMUP_EVERY <= t - st.t_first < WARMUP_LIMIT
                    for st in self.channels.values())
 
     def _gate(self, name: str, t: float) -> ChannelState | None:
