@@ -189,7 +189,9 @@ def analyze_log(path: str | Path, *, channels: list[str] | None = None, t0: floa
     # vehicles, so the drop is found before the channel table
     found, t_drop = _find_drop(log, chans, method) if drop else (None, 0.0)
     split = None if found is None else found.t
-    results = [identify_channel(name, chans[name], t0=t0, t1=t1, method=method, split=split)
+    what = "payload release" if found is None else _split_name(found)
+    results = [identify_channel(name, chans[name], t0=t0, t1=t1, method=method, split=split,
+                                split_name=what)
                for name in names]
     t_id = time.perf_counter() - tic - t_load - t_chan
     report = AnalysisReport(str(path), log.format, log_duration(log), log, results, method,
@@ -203,6 +205,13 @@ def analyze_log(path: str | Path, *, channels: list[str] | None = None, t0: floa
         attach_drop(report, chans, method, found=found)
         report.elapsed["drop"] += t_drop
     return report
+
+
+def _split_name(found) -> str:
+    """How a joint fit's warning names the split: a logged release, or what was detected."""
+    if found.source == "event":
+        return "payload release"
+    return f"detected {found.kind}"
 
 
 def _find_drop(log: FlightLog, chans: dict, method: str) -> tuple[object, float]:
@@ -238,10 +247,12 @@ def attach_drop(report: AnalysisReport, chans: dict | None = None,
 
 def identify_channel(name: str, ch: Channel | ChannelError, *, t0: float | None = None,
                      t1: float | None = None, method: str = "default",
-                     split: float | None = None) -> ChannelResult:
+                     split: float | None = None,
+                     split_name: str = "payload release") -> ChannelResult:
     """Identify one channel on its segments (or on [t0, t1]) and keep the best result;
     `split` [s, channel time] is a known payload release: the joint fit then takes the
-    segments of one side only (the drop report fits both)."""
+    segments of one side only (the drop report fits both); `split_name` is how warnings name
+    it ('payload release' when logged, 'detected payload drop' / '... change of dynamics')."""
     if isinstance(ch, ChannelError):
         return ChannelResult(name, error=f"not identifiable: {ch}")
     out = ChannelResult(name, channel=ch, warnings=list(ch.warnings))
@@ -293,7 +304,7 @@ def identify_channel(name: str, ch: Channel | ChannelError, *, t0: float | None 
                      f"{'the only segment' if n == 1 else f'all {n} segments'} ({why})")
         return out
     if method == "default":
-        _joint(out, ch, order, wins, split)
+        _joint(out, ch, order, wins, split, split_name)
         if out.result is not None:
             return out
     trusted = [r for r in ok if r.trustworthy]
@@ -331,7 +342,7 @@ def _side_of(seg: tuple[float, float], split: float | None) -> str:
 
 
 def _joint(out: ChannelResult, ch: Channel, segs: list, wins: list,
-           split: float | None = None) -> None:
+           split: float | None = None, split_name: str = "payload release") -> None:
     """The channel's model from all its identified segments flown in one mode at once
     (common T, zeta, k, delay; each segment its own trim and initial state), with
     leave-one-segment-out validation and the segments' agreement (mavid.identify.segmented).
@@ -366,7 +377,7 @@ def _joint(out: ChannelResult, ch: Channel, segs: list, wins: list,
         return
     other_side = across + sum(len(v) for (m, s), v in groups.items() if m == mode and s != side)
     if other_side:
-        res.warn(f"{other_side} segment(s) not {side} the payload release at {split:.2f} s "
+        res.warn(f"{other_side} segment(s) not {side} the {split_name} at {split:.2f} s "
                  f"left out of the joint fit (the drop report fits each side)",
                  untrustworthy=False)
     others = sorted({m for m, _ in groups} - {mode})

@@ -41,4 +41,5 @@ def test_a_detected_release_splits_the_joint_fit(tmp_path):
         side = "before" if c["t_end"] <= t_det else "after"
         tc = truth["channels"][c["name"]][side]
         assert abs(c["T"] / tc["T"] - 1) < 0.05, (c["name"], side, c["T"], tc["T"])
-        assert any("payload release" in w for w in c["warnings"]), c["warnings"]
+        # the warning names what split the fit: a detected drop, not a logged release
+        assert any("the detected payload drop at" in w for w in c["warnings"]), c["warnings"]
