@@ -326,8 +326,6 @@ def _with_window_info(ch: Channel, seg: tuple[float, float], out: ChannelResult)
 
     from mavid.modes.gate import window_info
 
-    if getattr(ch, "sample_links", None) is None:
-        return ch
     info, why = window_info(ch, *seg)
     if why:
         out.warnings.append(why)

@@ -16,11 +16,11 @@ dynamics (T is merely undetermined): the result is left as it was.
 
 Otherwise the result becomes the fast model: T_upper, k and the delay at the profile's best T;
 T and zeta are kept for the plots but not reported (to_dict: null, T_ci [0, T_upper]): they
-describe a response the samples do not show. k's 95 % interval is the wider of the model's
-(linear LS variance x correlation inflation x MODEL_WIDEN) and the segment jackknife's
-(normal quantile, as the joint estimator's), then widened over the k the profile gives for
-every T up to T_upper (never below one sample step: stick and response come from different
-messages whose relative timing is known to about a sample). A lone segment of at least
+describe a response the samples do not show. k's 95 % interval pools the model's
+(linear LS variance x correlation inflation) with the segment jackknife's, as the joint
+estimator's do (mavid.identify.intervals.pooled_half), then widened over the k the profile
+gives for every T up to T_upper (never below one sample step: stick and response come from
+different messages whose relative timing is known to about a sample). A lone segment of at least
 2 x MIN_HALF is split in its two halves, the segments it is validated on.
 k is trusted (`trusted_parameters`) when that interval passes the trust bar
 (TRUST_HALF_WIDTH), every segment is predicted by the model fitted without it (within
@@ -39,9 +39,10 @@ import numpy as np
 from scipy import optimize, stats
 
 from mavid.identify.covariance import Z95, correlation_inflation
+from mavid.identify.intervals import MODEL_DOF, pooled_half
 from mavid.identify.problem import Problem, default_max_delay, simulate_window
 from mavid.identify.result import MIN_FIT_PERCENT, Identification, nrmse_fit
-from mavid.identify.segmented import MIN_HALF, MODEL_WIDEN, VALIDATION_MARGIN
+from mavid.identify.segmented import MIN_HALF, VALIDATION_MARGIN
 from mavid.identify.trust import TRUST_HALF_WIDTH
 
 MAX_BOUND_SAMPLES = 4.0  # T_upper beyond this many samples: not a bound on fast dynamics
@@ -293,7 +294,8 @@ def fast_fit(windows: list[Window], max_delay: float | None = None) -> FastFit |
     dmax = max(min(default_max_delay(p, max_delay) for p in probs), 0.0)
     # model interval: the linear LS variance of k, coloured residual = fewer samples
     var_k = _k_variance(probs, T, zeta, delay, float(rss[best[0]]), infl)
-    half = MODEL_WIDEN * Z95 * math.sqrt(var_k)
+    model_half = Z95 * math.sqrt(var_k)
+    k_sd, k_dof = None, 0  # the segments' evidence on k (jackknife), none for one segment
     d_half = 0.5 * dt  # a delay is resolved to the sample at best
     reasons: list[str] = []
     val: list[tuple[float, float]] = []
@@ -301,16 +303,13 @@ def fast_fit(windows: list[Window], max_delay: float | None = None) -> FastFit |
         with np.errstate(all="ignore"):
             loo = _loo(probs, T, dmax, (zeta, delay))
         s = len(loo)
-        # the normal quantile, as the joint estimator's jackknife (mavid.identify.segmented:
-        # Student's t made 2-3 segment intervals 100 % wide in calm air)
-        tq = Z95
-        for a, j in (("k", 0), ("delay", 1)):
+        for j in (0, 1):  # k, delay
             v = np.array([x[j] for x in loo])
-            jk = tq * math.sqrt((s - 1) / s * float(np.sum((v - v.mean()) ** 2)))
-            if a == "k":
-                half = max(half, jk)
+            sd = math.sqrt((s - 1) / s * float(np.sum((v - v.mean()) ** 2)))
+            if j == 0:
+                k_sd, k_dof = sd, s - 1
             else:
-                d_half = max(d_half, jk)
+                d_half = max(d_half, Z95 * sd)
         for p, (_, _, f) in zip(probs, loo, strict=True):
             val.append((f, _predict(p, T, zeta, k, delay)))
         bad = [i for i, (f, fj) in enumerate(val) if not f >= fj - VALIDATION_MARGIN]
@@ -321,6 +320,9 @@ def fast_fit(windows: list[Window], max_delay: float | None = None) -> FastFit |
     else:
         reasons.append("one excitation segment only: trust cannot be earned on data the fit "
                        "did not see")
+    # pooled as the joint estimator's (mavid.identify.intervals); the residual's colour is
+    # only an inflation here, no fitted noise model: the model counts as MODEL_DOF
+    half = pooled_half(model_half, k_sd, k_dof, MODEL_DOF)
     allowed = ks[grid <= t_up]  # k over every T the data allow
     lo, hi = min(k - half, *allowed), max(k + half, *allowed)
     h = (hi - lo) / 2

@@ -207,16 +207,30 @@ def test_no_false_alarm_on_public_flight_logs():
         assert analyse_drop(log, chans) is None, path.name
 
 
-def test_online_alarm_of_a_pick_up_reads_change_of_dynamics():
-    # T rises (POST -> PRE: a payload picked up): the alarm says it is not a drop
-    rng = np.random.default_rng(8)
+def pick_up_alarms(seed: int, gust: tuple[float, float] | None = None) -> tuple[list, float]:
+    """The online detector's alarms on a flight where T rises at 60 s (POST -> PRE: a payload
+    picked up), and that time [s]; gust = (std [stick], correlation time [s]) of a first-order
+    disturbance at the plant input, which the detector does not see."""
+    from scipy.signal import lfilter
+
+    rng = np.random.default_rng(seed)
     dt, n, k = 0.02, 5000, 3000
     u = steps(rng, n, dt)
-    y = POST.simulate(u, dt)
+    v = u
+    if gust is not None:
+        a = np.exp(-dt / gust[1])
+        v = u + lfilter([1.0], [1.0, -a], rng.standard_normal(n) * gust[0] * np.sqrt(1 - a * a))
+    y = POST.simulate(v, dt)
     x0 = (y[k] - POST.bias, (y[k + 1] - y[k - 1]) / (2 * dt))
-    y = np.r_[y[:k], PRE.simulate(u[k:], dt, x0=x0, u_before=u[k - 1])] + rng.normal(0, 0.003, n)
+    y = np.r_[y[:k], PRE.simulate(v[k:], dt, x0=x0, u_before=v[k - 1])] + rng.normal(0, 0.003, n)
     det = OnlineChangeDetector(DetectorConfig(bandwidth=4.0, delay=0.06))
     alarms = [a for a in (det.update(*s) for s in zip(np.arange(n) * dt, u, y, strict=True))
               if a]
-    assert alarms and alarms[0].t_alarm > k * dt
+    return alarms, k * dt
+
+
+def test_online_alarm_of_a_pick_up_reads_change_of_dynamics():
+    # T rises (POST -> PRE: a payload picked up): the alarm says it is not a drop
+    alarms, t_change = pick_up_alarms(8)
+    assert alarms and alarms[0].t_alarm > t_change
     assert alarms[0].kind == "change of dynamics" and alarms[0].T_ratio > 1.0

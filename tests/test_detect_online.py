@@ -4,12 +4,10 @@ lockstep SITL flight in Dryden turbulence (mavid.bench.online_flights)."""
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import pytest
 from scipy.stats import chi2
-from test_detect import POST, PRE, flight, steps
+from test_detect import flight, pick_up_alarms
 
 from mavid.bench.online_flights import live_streams, run_detector
 from mavid.detect import DetectorConfig, OnlineChangeDetector
@@ -63,20 +61,8 @@ def test_drops_in_light_gusts_alarm_after_the_change_and_read_as_drops():
 
 
 def test_pick_up_in_light_gusts_reads_as_change_of_dynamics():
-    from scipy.signal import lfilter
-
-    rng = np.random.default_rng(21)
-    dt, n, k = 0.02, 5000, 3000
-    u = steps(rng, n, dt)
-    a = math.exp(-dt / GUST[1])
-    v = u + lfilter([1.0], [1.0, -a], rng.standard_normal(n) * 0.02 * math.sqrt(1 - a * a))
-    y = POST.simulate(v, dt)
-    x0 = (y[k] - POST.bias, (y[k + 1] - y[k - 1]) / (2 * dt))
-    y = np.r_[y[:k], PRE.simulate(v[k:], dt, x0=x0, u_before=v[k - 1])] + rng.normal(0, 0.003, n)
-    det = OnlineChangeDetector(DetectorConfig(bandwidth=4.0, delay=0.06))
-    alarms = [al for al in (det.update(*s) for s in zip(np.arange(n) * dt, u, y, strict=True))
-              if al]
-    assert alarms and alarms[0].t_alarm > k * dt
+    alarms, t_change = pick_up_alarms(21, gust=(0.02, GUST[1]))
+    assert alarms and alarms[0].t_alarm > t_change
     assert alarms[0].kind == "change of dynamics" and alarms[0].T_ratio > 1.0
 
 

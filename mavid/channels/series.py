@@ -91,7 +91,7 @@ class Channel:
     not_links: dict[str, str] = field(default_factory=dict)
     context: object = None
     segment_rules: dict = field(default_factory=dict)  # find_segments keywords used (gate)
-    # (links, index per sample into links; -1 none): what each sample was flown as (gate)
+    # (links, index per sample into links): the link each sample was flown as (gate)
     sample_links: tuple | None = None
 
     @property

@@ -38,9 +38,6 @@ from mavid.identify.result import Identification, nrmse_fit
 from mavid.identify.trust import PARAMS, diverged, interval_checks, precision_check
 
 Window = tuple[np.ndarray, np.ndarray, np.ndarray]
-# mavid.resolution's own k interval (fast dynamics) widens its model interval by this; the
-# segmented intervals here pool instead (mavid.identify.intervals).
-MODEL_WIDEN = 1.25
 # A model fitted without a segment "predicts" it when its NRMSE fit there is at most this many
 # points below the joint model's (which saw it), both with the segment's trim and initial
 # state refitted: in gusty air the fit % itself is low for any model, the deficit is not.
