@@ -121,7 +121,9 @@ def fly(plan: dict, directory: str) -> dict:
                 "sim_seconds": t_sim, "error": f"{type(exc).__name__}: {exc}"}
     rows = score(report, truth, plan)
     for row in rows:
-        row["interval_parts"] = parts.get((row["channel"], row["side"]))
+        r = parts.get((row["channel"], row["side"]))
+        row["interval_parts"] = None if r is None else r.interval_parts
+        row["noise_model"] = None if r is None else r.noise_model
     if not plan.get("keep"):
         path.unlink(missing_ok=True)
         sitl.truth_path(path).unlink(missing_ok=True)
@@ -130,14 +132,14 @@ def fly(plan: dict, directory: str) -> dict:
 
 
 def _parts(rep) -> dict:
-    """(channel, side) -> how its intervals were made (Identification.interval_parts)."""
-    out = {(c.name, "whole"): c.result.interval_parts for c in rep.channels
-           if c.result is not None}
+    """(channel, side) -> its Identification (how its intervals were made, its noise model:
+    the drop report's JSON has neither)."""
+    out = {(c.name, "whole"): c.result for c in rep.channels if c.result is not None}
     for c in getattr(rep.drop_analysis, "channels", None) or []:
         for side in ("pre", "post"):
             r = getattr(c, side)
             if not isinstance(r, str):
-                out[(c.name, side)] = r.interval_parts
+                out[(c.name, side)] = r
     return out
 
 
@@ -199,6 +201,8 @@ def summarise(rows: list[dict], seconds: list[float]) -> dict:
         out[f"{p}_coverage_pct"] = (100.0 * float(np.mean([r[f"{p}_covered"] for r in rows]))
                                     if rows else math.nan)
     out["trusted"] = sum(r["trustworthy"] for r in rows)
+    # fits where the filter-error model (disturbance at the plant input) won the selection
+    out["filter_error"] = sum("filter-error" in (r.get("noise_model") or "") for r in rows)
     # the same figures over the trusted fits only (what a user who heeds the verdict relies
     # on); the counting above, over every fit, is the issue's
     for p in PARAMS:

@@ -42,13 +42,18 @@ PARAMS = ("T", "zeta", "k")
 # and `mavid bench gusts --seed 5/6` (not the benchmarks' seed 0).
 MODEL_DOF = 5
 WHITE_DOF = 30
+# ... and when the filter-error model (disturbance at the plant input) was chosen.
+FEM_DOF = 5
 # Level of the F test by which the segments' evidence overrules the model variance.
 CONTRADICT_ALPHA = 0.05
 
 
 def model_dof(noise_model: str) -> int:
-    """MODEL_DOF for a fit with an AR noise model, WHITE_DOF for a white residual."""
-    return WHITE_DOF if noise_model == "white" else MODEL_DOF
+    """MODEL_DOF for a fit with an AR noise model, FEM_DOF for a filter-error fit,
+    WHITE_DOF for a white residual."""
+    if noise_model == "white":
+        return WHITE_DOF
+    return FEM_DOF if "filter-error" in noise_model else MODEL_DOF
 
 
 def pooled_half(model_half: float, evidence_sd: float | None, dof: int,

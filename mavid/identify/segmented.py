@@ -24,6 +24,7 @@ from scipy import stats
 from mavid.errors import MavidError
 from mavid.identify import noise
 from mavid.identify.covariance import Z95
+from mavid.identify.fem_select import METHOD, choose, lone_joint
 from mavid.identify.intervals import halves_sd, model_dof, pooled_half, scatter_sd
 from mavid.identify.joint import (
     JointFit,
@@ -120,8 +121,9 @@ def identify_segments(windows: list[Window], *, name: str = "data", input_hold: 
     used = healthy
     if len(used) == 1:  # nothing to pool: the segment's own fit is the joint fit
         e = ev[used[0]]
-        res = _lone_result(_lone_fit(e.own, windows[used[0]], input_hold, max_delay, name),
-                           ev)
+        own = _lone_fit(e.own, windows[used[0]], input_hold, max_delay, name)
+        res = (_lone_filter_error(own, windows[used[0]], input_hold, max_delay, e, ev)
+               or _lone_result(own, ev))
         _widen_by_halves(res, _split_half(res, windows[used[0]], input_hold, max_delay,
                                           name))
         return res, ev
@@ -191,6 +193,22 @@ def _free_delay(own: Identification, w: Window, hold: str, max_delay: float | No
     return own if r.T <= 0 or diverged(r) else r
 
 
+def _lone_filter_error(own: Identification, w: Window, hold: str, max_delay: float | None,
+                       e: SegmentEvidence, all_ev: list[SegmentEvidence]
+                       ) -> Identification | None:
+    """The lone segment's filter-error fit when it beats its own (mavid.identify.fem_select),
+    as the channel's result (its intervals the model's; the halves may widen them)."""
+    if own.noise_model == "white" or own.method != "default":
+        return None
+    data = [_problem(w, hold)]
+    prob = data[0][0]
+    jf = lone_joint(prob, own.T, own.zeta, own.k, own.delay)
+    g = choose([prob], jf, default_max_delay(prob, max_delay))
+    if g is jf or not _sane(g, [e], [prob]):
+        return None
+    return _result(data, g, [], [e], all_ev, [w], [0])
+
+
 def _lone_result(own: Identification, all_ev: list[SegmentEvidence]) -> Identification:
     """The channel's result from its one usable segment: that segment's own fit (the
     same estimator, noise model included; a joint refit from it can only drift), its
@@ -254,7 +272,8 @@ def _split_half(res: Identification, w: Window, hold: str, max_delay: float | No
             return None
         evs.append(SegmentEvidence(float(h[0][0]), float(h[0][-1]), own=r, used=True))
     with np.errstate(all="ignore"):
-        jf, _ = _fit_with_evidence([_problem(h, hold) for h in halves], evs, max_delay)
+        jf, _ = _fit_with_evidence([_problem(h, hold) for h in halves], evs, max_delay,
+                                   select=False)
     if jf is None or not all(e.agrees for e in evs) or any(
             not e.validation_fit_percent >= e.joint_fit_percent - VALIDATION_MARGIN
             for e in evs):
@@ -321,14 +340,18 @@ def _sane(jf: JointFit, evs: list[SegmentEvidence], probs: list[Problem] | None 
     return zeta >= 0 or float(np.median([e.own.zeta for e in evs])) < 0
 
 
-def _fit_with_evidence(data: list, evs: list[SegmentEvidence], max_delay: float | None
-                       ) -> tuple[JointFit | None, list[JointFit]]:
+def _fit_with_evidence(data: list, evs: list[SegmentEvidence], max_delay: float | None,
+                       select: bool = True) -> tuple[JointFit | None, list[JointFit]]:
     """The joint fit of all `data` segments and, with two or more, each leave-one-out fit
-    (from the joint solution, with its noise model), filling in the segments' evidence."""
+    (from the joint solution, with its noise model), filling in the segments' evidence.
+    select: let the filter-error model replace the RIVC fit when it wins (fem_select; not
+    for a lone segment's halves, whose check only needs RIVC: it would double the cost)."""
     probs = [p for p, *_ in data]
     dmax = min(default_max_delay(p, max_delay) for p in probs)
     start, d0 = _start(probs, evs)
     jf = _joint(probs, start, d0, dmax)
+    if select:
+        jf = choose(probs, jf, dmax)
     if not _sane(jf, evs, probs):
         return None, []
     loo: list[JointFit] = []
@@ -395,7 +418,7 @@ def _intervals(jf: JointFit, loo: list[JointFit], evs: list[SegmentEvidence]
     elif S == 0:
         notes.append("one excitation segment only: no segment left out to validate on; "
                      "intervals from the model and the segment's two halves")
-    nu0 = model_dof(noise.describe(jf.noise))
+    nu0 = model_dof(_noise_name(jf))
     half = {a: pooled_half(model[a], None if evidence is None else evidence[a], dof, nu0)
             for a in PARAMS}
     parts.update(evidence_sd=evidence, evidence_dof=dof, model_dof=nu0, half=dict(half))
@@ -438,7 +461,7 @@ def _result(data: list, jf: JointFit, loo: list[JointFit], evs: list[SegmentEvid
         t_start=float(np.nanmin(t_all)), t_end=float(np.nanmax(t_all)),
         t=t_all, y=np.concatenate(ys[:-1]), y_model=np.concatenate(yms[:-1]),
         u=np.concatenate(us[:-1]), initial_state="estimated",
-        noise_model=noise.describe(jf.noise))
+        noise_model=_noise_name(jf))
     res.segments = [e.to_dict() for e in all_ev]
     res.interval_parts = parts
     for note in notes:
@@ -451,6 +474,13 @@ def _result(data: list, jf: JointFit, loo: list[JointFit], evs: list[SegmentEvid
     return res
 
 
+
+
+def _noise_name(jf: JointFit) -> str:
+    """The result's noise_model: the AR model's, or the filter-error method's."""
+    if jf.extra.get("method") == METHOD:
+        return "input disturbance (filter-error)"
+    return noise.describe(jf.noise)
 
 
 def _validation(res: Identification, evs: list[SegmentEvidence],

@@ -1,0 +1,106 @@
+"""The filter-error method (mavid.identify.filter_error) and the choice between it and the
+joint RIVC fit (mavid.identify.fem_select): exact on noise-free data, its intervals hold on a
+seeded input-disturbance flight, and the fallback to RIVC where the noise is not at the input."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy import linalg, signal
+
+from mavid.bench import gusts
+from mavid.identify import filter_error as fe
+from mavid.identify.fem_select import METHOD, choose
+from mavid.identify.joint import joint_srivc, with_noise_model
+from mavid.identify.problem import Fit, Problem
+from mavid.identify.segmented import identify_segments
+from mavid.model import response
+
+TRUTH = {"T": 0.45, "zeta": 0.7, "k": 1.3, "delay": 0.03, "bias": 0.4}
+
+
+def test_riccati_matches_scipy():
+    phi, _, _, _, Q = fe.discretise(0.3, 0.6, 2.0, 0.05, (0.2, 5.0), (30.0, 2.0), 0.02)
+    C = np.zeros((1, 4))
+    C[0, 0] = 1.0
+    ref = linalg.solve_discrete_are(phi.T, C.T, Q, np.eye(1))
+    assert fe.riccati(phi, Q) == pytest.approx(ref, rel=1e-9, abs=1e-12 * np.abs(ref).max())
+
+
+def test_noise_free_multi_segment_recovers_parameters_exactly():
+    rng = np.random.default_rng(3)
+    data = []
+    for kinds in (["step", "chirp"], ["step"]):
+        u = gusts.stick(rng, kinds, TRUTH["T"])
+        y = response(TRUTH["T"], TRUTH["zeta"], TRUTH["k"], TRUTH["delay"], TRUTH["bias"], u,
+                     gusts.DT)
+        data.append((u, y))
+    g = fe.fit_filter_error(data, gusts.DT, 0.5, 0.6, 1.2, 0.02, tol=1e-12)
+    for a in ("T", "zeta", "k", "delay"):
+        assert getattr(g, a) == pytest.approx(TRUTH[a], rel=1e-6)
+
+
+def _segments(seed: int, sigma: float) -> tuple[dict, list]:
+    rng = np.random.default_rng(seed)
+    truth, t, u, y = gusts.flight(rng, sigma, ["step", "chirp", "step", "chirp"])
+    return truth, gusts.windows(t, u, y)
+
+
+def test_input_disturbance_filter_error_chosen_and_intervals_hold():
+    """Seeded severe-gust flights (the disturbance at the plant input): the filter-error
+    model is chosen and its pooled 95 % intervals contain the truth (>= 7 of 8 per
+    parameter; 95 % coverage would miss one in 20)."""
+    chosen, covered = 0, dict.fromkeys(("T", "zeta", "k"), 0)
+    for seed in range(8):
+        truth, w = _segments(100 + seed, gusts.LEVELS["severe"])
+        res, _ = identify_segments(w)
+        chosen += METHOD in res.noise_model
+        for a in covered:
+            lo, hi = getattr(res, f"{a}_ci")
+            covered[a] += lo <= truth[a] <= hi
+    assert chosen >= 6
+    assert all(c >= 7 for c in covered.values()), covered
+
+
+def _probs(windows: list) -> list[Problem]:
+    out = []
+    for _, u, y in windows:
+        out.append(Problem(u - u.mean(), y - y.mean(), 0, u.size, gusts.DT))
+    return out
+
+
+def _rivc(probs: list[Problem]):
+    from mavid.identify.joint import nuisance_fit
+
+    start = [Fit(nuisance_fit(p, TRUTH["T"], TRUTH["zeta"], TRUTH["k"], TRUTH["delay"])[0],
+                 0.0, TRUTH["delay"]) for p in probs]
+    jf = joint_srivc(probs, start, free_delay=True, dmax=0.3)
+    return with_noise_model(probs, jf, dmax=0.3)
+
+
+def test_falls_back_to_rivc_when_the_noise_is_at_the_output():
+    rng = np.random.default_rng(5)
+    windows = []
+    for kinds in (["step", "chirp"], ["chirp", "step"]):
+        u = gusts.stick(rng, kinds, TRUTH["T"])
+        y = response(TRUTH["T"], TRUTH["zeta"], TRUTH["k"], TRUTH["delay"], 0.0, u, gusts.DT)
+        # a resonant sensor/structure noise, independent of the plant's poles
+        y = y + 0.02 * signal.lfilter([1.0], [1.0, -1.6, 0.7], rng.standard_normal(u.size))
+        windows.append((None, u, y))
+    probs = _probs(windows)
+    jf = _rivc(probs)
+    assert jf.noise is not None  # coloured: a candidate for the filter-error method
+    out = choose(probs, jf, 0.3)
+    sel = jf.extra["selection"]
+    assert out is jf and sel["aic_rivc"] < sel["aic_filter_error"]
+
+
+def test_white_residual_keeps_rivc_without_trying():
+    rng = np.random.default_rng(6)
+    u = gusts.stick(rng, ["step", "chirp"], TRUTH["T"])
+    y = response(TRUTH["T"], TRUTH["zeta"], TRUTH["k"], TRUTH["delay"], 0.0, u, gusts.DT)
+    y = y + 0.01 * rng.standard_normal(u.size)
+    probs = _probs([(None, u, y)])
+    jf = _rivc(probs)
+    assert jf.noise is None
+    assert choose(probs, jf, 0.3) is jf and "selection" not in jf.extra
