@@ -3,6 +3,7 @@ the SITL's truth, significance and the paper's physical reading, the plot."""
 
 from __future__ import annotations
 
+import copy
 import json
 
 import numpy as np
@@ -153,3 +154,32 @@ def test_drop_plot_is_written(drop_flights, tmp_path):
     save_drop_plot(a, chans, out)
     data = out.read_bytes()
     assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 20_000
+
+
+def test_detected_change_in_gusts_counts_a_low_fit_percent_on_T_only():
+    """A detected change is backed by fits distrusted only for a fit % below the trust bar
+    (the gusts' share) when T is still precise: on T, both ways, never on zeta; a fit
+    distrusted for another reason still backs nothing."""
+    from mavid.drop import ChannelShift, drop_physics
+    from mavid.drop.analysis import _gust_usable
+
+    a, b = SecondOrder(0.25, 0.5, 0.5), SecondOrder(0.2, 0.625, 0.5)
+    pre, post = _fit(a, 1), _fit(b, 2)
+    assert drop_physics([ChannelShift("roll", pre, post)])[0] == "payload drop"
+    low = copy.deepcopy(post)
+    low.warn("fit 55 % is below 60 %: the second-order model explains the response poorly")
+    low.fit_percent = 55.0
+    assert not low.intervals_usable and _gust_usable(low)
+    shift = [ChannelShift("roll", pre, low)]
+    assert drop_physics(shift)[0] == "change of dynamics"  # offline default: trusted only
+    assert drop_physics(shift, gusty=True)[0] == "payload drop"
+    up = [ChannelShift("roll", low, copy.deepcopy(pre))]  # T rose: a pick-up's way
+    kind, why = drop_physics(up, gusty=True)
+    assert kind == "change of dynamics" and "roll T +" in why
+    bad = copy.deepcopy(low)
+    bad.warn("held-out segment disagrees")
+    assert not _gust_usable(bad)
+    assert drop_physics([ChannelShift("roll", pre, bad)], gusty=True)[0] == "change of dynamics"
+    poor = copy.deepcopy(low)
+    poor.fit_percent = 30.0  # below what the placement itself needs
+    assert not _gust_usable(poor)

@@ -317,32 +317,58 @@ def analyse_drop(log: FlightLog | None, channels: dict[str, Channel | ChannelErr
     shifts = shifts_at(channels, excl[0], excl[1], method)
     kind, physics = PAYLOAD_DROP, ""
     if source == "detected":
-        if not any(c.ok and c.to_dict().get("significant") for c in shifts):
-            # A change statistic alone is not a drop: without one channel whose trustworthy
-            # before/after fits differ significantly there is nothing to report (real logs
-            # with model mismatch can raise the statistic).
+        if not any(_backs(c)[0] or _backs(c)[1] for c in shifts):
+            # A change statistic alone is not a drop: without one channel whose before/after
+            # fits differ significantly (fits whose intervals may back it, see _backs) there
+            # is nothing to report (real logs with model mismatch can raise the statistic).
             return None
-        kind, physics = drop_physics(shifts)
+        kind, physics = drop_physics(shifts, gusty=True)
     return DropAnalysis(float(t), source, detail, (float(excl[0]), float(excl[1])), shifts, det,
                         kind, physics)
 
 
-def drop_physics(shifts: list[ChannelShift]) -> tuple[str, str]:
+def _gust_usable(r: Identification) -> bool:
+    """Intervals that may back a detected change's shift: usable ones, or those of a fit
+    distrusted only for its fit % below the trust bar (in gusts the disturbance's share of
+    the response lowers it even for the right model) or for an imprecise interval, whose fit
+    and T precision still pass what the placement itself needs (mavid.detect.refine)."""
+    from mavid.detect.refine import MAX_REL_T_CI, MIN_REFINE_FIT
+
+    if r.intervals_usable:
+        return True
+    low_fit = [w for w in r.reasons if w.startswith("fit ") and "is below" in w]
+    rest = [w for w in r.reasons if w not in low_fit]
+    lo, hi = r.T_ci
+    return bool(low_fit and all("not determined well enough" in w for w in rest)
+                and r.fit_percent > MIN_REFINE_FIT and r.T > 0 and math.isfinite(hi - lo)
+                and (hi - lo) / r.T <= MAX_REL_T_CI)
+
+
+def _backs(c: ChannelShift, gusty: bool = True) -> tuple[bool, bool, dict]:
+    """(T shift significant, zeta shift significant, relative shifts) of one channel, with
+    fits whose intervals may back a shift: intervals_usable, and for T (whose precision it
+    checks) with gusty also _gust_usable."""
+    if not c.ok:
+        return False, False, {}
+    d = c.to_dict()
+    ok = d["intervals_usable"]
+    ok_T = ok or (gusty and _gust_usable(c.pre) and _gust_usable(c.post))
+    sig = d["significant_params"]
+    return bool(ok_T and sig["T"]), bool(ok and sig["zeta"]), d["shift"]
+
+
+def drop_physics(shifts: list[ChannelShift], gusty: bool = False) -> tuple[str, str]:
     """(kind, why) of a detected change: a payload drop lowers the inertia or mass, so T
     falls on every channel whose T shifted significantly (zeta rises with the damping
     unchanged); any significant rise of T, or a significant fall of zeta with T, is the other
-    way round (a payload picked up, a different airframe or mode): a change of dynamics."""
+    way round (a payload picked up, a different airframe or mode): a change of dynamics.
+    gusty: T shifts of fits distrusted only for a low fit % (_gust_usable) count, both ways."""
     falls, against = [], []
     for c in shifts:
-        if not c.ok:
-            continue
-        d = c.to_dict()
-        if not d["intervals_usable"]:
-            continue
-        sig, sh = d["significant_params"], d["shift"]
-        if sig["T"] and sh["T"] is not None:
+        sig_T, sig_z, sh = _backs(c, gusty)
+        if sig_T and sh["T"] is not None:
             (falls if sh["T"] < 0 else against).append(f"{c.name} T {100 * sh['T']:+.0f} %")
-        if sig["zeta"] and sh["zeta"] is not None and sh["zeta"] < 0:
+        if sig_z and sh["zeta"] is not None and sh["zeta"] < 0:
             against.append(f"{c.name} zeta {100 * sh['zeta']:+.0f} %")
     if against or not falls:
         why = ", ".join(against) if against else "no channel's T fell significantly"
