@@ -184,11 +184,16 @@ def test_live_follows_a_mode_change_of_a_realtime_sitl(tmp_path):
     rows = {c["name"]: c for c in final["channels"]}
     roll = rows["roll"]
     assert roll["mode"] == "ALT_HOLD" and "expected_k" in roll
-    assert abs(roll["gated"] - 50 * 10.0) < 50 * 1.5  # 10 s of 50 Hz ATTITUDE left out
     # what live recorded, analyzed in batch: the same timeline, no segment in GUIDED
     log = load(tlog)
     assert [s.name for s in mode_timeline(log).spans] == ["ALT_HOLD", "GUIDED", "ALT_HOLD"]
     g = mode_timeline(log).spans[1]
+    # every ATTITUDE that arrived in GUIDED was left out, counted against what live recorded
+    # (a loaded machine may deliver fewer than 10 s x 50 Hz; the gate must still match them)
+    t_att = log.messages["ATTITUDE"].t_log
+    arrived = int(np.count_nonzero((t_att >= g.t0) & (t_att < g.t1)))
+    assert arrived > 50 * 10.0 * 0.6
+    assert abs(roll["gated"] - arrived) <= max(10, 0.05 * arrived), (roll["gated"], arrived)
     ch = extract_channels(log)["roll"]
     lo, hi = g.t0 - log.t0, g.t1 - log.t0
     assert ch.segments and not any(a < hi and b > lo for a, b in ch.segments)
