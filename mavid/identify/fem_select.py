@@ -77,8 +77,23 @@ def choose(probs: list[Problem], jf: JointFit, dmax: float) -> JointFit:
     out = JointFit(fits, _p_cov(g), jf.noise, converged=g.success, cost=g.cost,
                    iterations=g.nfev, free_delay=True)
     out.extra.update(jf.extra, method=METHOD, delay_var=float(g.cov[3, 3]),
-                     disturbance={"tau_d": list(g.tau_d), "q": list(g.q)})
+                     disturbance={"tau_d": list(g.tau_d), "q": list(g.q)},
+                     rivc=dict(zip(("T", "zeta", "k"), (T, zeta, k), strict=True)))
     return out
+
+
+def choice_variance(jf: JointFit) -> dict[str, float]:
+    """Per parameter the variance the choice of noise model adds to a filter-error fit:
+    (half the difference of its estimate and the RIVC one)^2, the two models' spread
+    (zero for a RIVC fit). Without it a filter-error fit whose narrower covariance
+    missed a bias both models do not share would be trusted (bench wind --seed 7, light,
+    vy: zeta 15.1 % off, +-11.8 %; RIVC's estimate 5.6 % off)."""
+    ref = jf.extra.get("rivc") if jf.extra.get("method") == METHOD else None
+    if ref is None:
+        return {"T": 0.0, "zeta": 0.0, "k": 0.0}
+    T, zeta, k, _ = jf.params()
+    return {a: ((v - ref[a]) / 2) ** 2 for a, v in zip(("T", "zeta", "k"), (T, zeta, k),
+                                                      strict=True)}
 
 
 def _p_cov(g: FilterErrorFit) -> np.ndarray:

@@ -24,7 +24,7 @@ from scipy import stats
 from mavid.errors import MavidError
 from mavid.identify import noise
 from mavid.identify.covariance import Z95
-from mavid.identify.fem_select import METHOD, choose, lone_joint
+from mavid.identify.fem_select import METHOD, choice_variance, choose, lone_joint
 from mavid.identify.intervals import halves_sd, model_dof, pooled_half, scatter_sd
 from mavid.identify.joint import (
     JointFit,
@@ -400,7 +400,9 @@ def _intervals(jf: JointFit, loo: list[JointFit], evs: list[SegmentEvidence]
     var = jf.variances()
     notes: list[str] = []
     est = {"T": T, "zeta": zeta, "k": k}
-    model = {a: Z95 * math.sqrt(var[a]) if var[a] >= 0 else math.nan for a in PARAMS}
+    choice = choice_variance(jf)  # the two noise models' disagreement is uncertainty too
+    model = {a: Z95 * math.sqrt(var[a] + choice[a]) if var[a] >= 0 else math.nan
+             for a in PARAMS}
     parts: dict = {"model": dict(model), "S": len(loo)}
     ok = [g for g in loo if g.theta[0] > 0]
     S = len(loo)
