@@ -179,8 +179,8 @@ def _lsq(G: np.ndarray, e: np.ndarray) -> np.ndarray:
     s = np.sqrt(np.einsum("ij,ij->j", G, G))
     s[s == 0] = 1.0
     Gs = G / s
-    try:
-        return np.linalg.solve(Gs.T @ Gs, Gs.T @ e) / s
+    try:  # sums without BLAS: the same rounding on a process pool and on Dask
+        return np.linalg.solve(np.einsum("ij,ik->jk", Gs, Gs), np.einsum("ij,i->j", Gs, e)) / s
     except np.linalg.LinAlgError:
         return np.linalg.lstsq(G, e, rcond=None)[0]
 
@@ -210,6 +210,26 @@ def innovations(p: np.ndarray, segs: list[tuple[np.ndarray, np.ndarray]], dt: fl
         es.append(e0 - G @ coef)
         lins.append(coef)
     return es, lins
+
+
+# A Gauss-Newton information matrix worse conditioned than this (columns scaled) leaves the
+# parameters undetermined: no covariance, and the filter-error fit is not chosen (a
+# pseudo-inverse there would hinge on rounding: a pool and Dask gave different intervals).
+MAX_CONDITION = 1e12
+
+
+def _covariance(J: np.ndarray, p: np.ndarray, s2: float) -> np.ndarray | None:
+    """s2 (J^T J)^-1 over (T, zeta, k, delay) (log T mapped back); None when singular."""
+    A = np.einsum("ij,ik->jk", J, J)
+    d = np.sqrt(np.diag(A))
+    if not (np.all(np.isfinite(A)) and np.all(d > 0)):
+        return None
+    As = A / np.outer(d, d)
+    if not np.linalg.cond(As) <= MAX_CONDITION:
+        return None
+    P = np.linalg.inv(As) / np.outer(d, d) * s2
+    Jt = np.diag([math.exp(p[0]), 1.0, 1.0, 1.0])  # d(T, zeta, k, delay)/d(logT, ...)
+    return Jt @ P[:PLANT, :PLANT] @ Jt.T
 
 
 #: Starting (time constant [s], intensity per r) and time-constant bounds [s] of the
@@ -250,16 +270,9 @@ def fit_filter_error(data: list[tuple[np.ndarray, np.ndarray]], dt: float, T: fl
     sol = optimize.least_squares(fun, p0, bounds=(lo, hi), x_scale="jac", max_nfev=max_nfev,
                                  diff_step=1e-6, ftol=tol, xtol=tol, gtol=tol)
     p = sol.x
-    cost = float(sol.fun @ sol.fun)
+    cost = float(np.einsum("i,i->", sol.fun, sol.fun))
     nlin = (3 + components) * len(segs)
-    cov = None
-    try:
-        s2 = cost / max(n - len(p) - nlin, 1)
-        Pp = np.linalg.pinv(sol.jac.T @ sol.jac) * s2
-        Jt = np.diag([math.exp(p[0]), 1.0, 1.0, 1.0])  # d(T, zeta, k, delay)/d(logT, ...)
-        cov = Jt @ Pp[:PLANT, :PLANT] @ Jt.T
-    except np.linalg.LinAlgError:
-        pass
+    cov = _covariance(sol.jac, p, cost / max(n - len(p) - nlin, 1))
     return FilterErrorFit(T=math.exp(p[0]), zeta=float(p[1]), k=float(p[2]), delay=float(p[3]),
                           tau_d=tuple(np.exp(p[PLANT + 1::2])), q=tuple(np.exp(p[PLANT::2])),
                           cov=cov, cost=cost, n=n, nlin=nlin, success=bool(sol.success),
