@@ -94,15 +94,29 @@ def _design(probs: list[Problem], T: float, zeta: float, delay: float) -> np.nda
 def _rss(probs: list[Problem], T: float, zeta: float, delay: float
          ) -> tuple[float, float, list[np.ndarray]]:
     """(RSS, k, residuals) of the joint model with (T, zeta, delay) fixed: common k, every
-    segment's trim and initial state by linear least squares."""
-    A = _design(probs, T, zeta, delay)
-    y = np.concatenate([p.y for p in probs])
-    coef, *_ = np.linalg.lstsq(A, y, rcond=None)
-    r = y - A @ coef
+    segment's trim and initial state by linear least squares. The same solution as one
+    lstsq over `_design`'s block columns, in O(n): each segment's three nuisance columns are
+    projected out of its forced response and data, then k is one scalar regression (a
+    flight with 20 segments spent 50 ms per dense solve, minutes per profile)."""
+    ft, yt = [], []
+    for p in probs:
+        forced = simulate_window(p, T, zeta, 1.0, delay, 0.0, (0.0, 0.0))
+        B = np.column_stack([np.ones(p.n),
+                             simulate_window(p, T, zeta, 0.0, delay, 0.0, (1.0, 0.0)),
+                             simulate_window(p, T, zeta, 0.0, delay, 0.0, (0.0, 1.0))])
+        both = np.column_stack([forced, p.y])
+        coef, *_ = np.linalg.lstsq(B, both, rcond=None)
+        rest = both - B @ coef
+        ft.append(rest[:, 0])
+        yt.append(rest[:, 1])
+    a, y = np.concatenate(ft), np.concatenate(yt)
+    aa = float(a @ a)
+    k = float(a @ y) / aa if aa > 0 else 0.0
+    r = y - k * a
     if not np.all(np.isfinite(r)):
         return math.inf, math.nan, []
     cuts = np.cumsum([p.n for p in probs])[:-1]
-    return float(r @ r), float(coef[0]), np.split(r, cuts)
+    return float(r @ r), k, np.split(r, cuts)
 
 
 def _profile_point(probs: list[Problem], T: float, dmax: float,

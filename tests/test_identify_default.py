@@ -176,3 +176,36 @@ def test_kernel_is_built_where_a_compiler_exists():
     if not (shutil.which("cc") or shutil.which("gcc")):
         pytest.skip("no C compiler on this machine")
     assert kernel.available()
+
+
+def _sub_sample_delay_flight(rng, delay: float, noise: float = 0.05):
+    """A slow, overdamped velocity-like channel (T 0.77 s, zeta 1.12, k 3.9) logged at 10 Hz
+    with a stick held at that rate, its response delayed by `delay` [s] (under a sample):
+    simulated on a 1 ms grid, sampled at the log's instants."""
+    from scipy import signal
+
+    t = np.arange(0.0, 16.0, 0.1)
+    u = np.zeros(t.size)
+    for a in rng.uniform(0.5, 14.0, 6):
+        u[t >= a] += rng.choice([-0.3, 0.3])
+    fine = np.arange(0.0, 16.0, 0.001)
+    held = u[np.clip(np.searchsorted(t, fine - delay, side="right") - 1, 0, None)]
+    held[fine < delay] = 0.0
+    _, yf, _ = signal.lsim(([3.9], [0.77**2, 2 * 0.77 * 1.12, 1.0]), held, fine)
+    y = np.interp(t, fine, yf) + noise * rng.standard_normal(t.size)
+    return t, u, y
+
+
+def test_a_dropped_sub_sample_delay_keeps_T_inside_its_interval():
+    """A real delay of half a sample is often insignificant and dropped; T, zeta and k then
+    absorb it. Their intervals must count the delay's uncertainty (conditional on a zero
+    delay they held T in 8 of 40 such fits; counted, 37 of 40), and stay informative."""
+    rng = np.random.default_rng(11)
+    hits, widths = [], []
+    for _ in range(40):
+        t, u, y = _sub_sample_delay_flight(rng, 0.05)
+        r = identify(t, u, y)
+        hits.append(r.T_ci[0] <= 0.77 <= r.T_ci[1])
+        widths.append((r.T_ci[1] - r.T_ci[0]) / r.T)
+    assert np.mean(hits) >= 0.85, np.mean(hits)
+    assert np.median(widths) < 0.6  # honest, not vacuous

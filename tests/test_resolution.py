@@ -85,3 +85,25 @@ def test_analyze_10_hz_stabilize_log_trusts_roll_k_beside_angle_max(tmp_path):
     assert c.result.k == pytest.approx(30.0, rel=0.05)
     row = rows(rep.to_dict())[0]
     assert row["T [s]"].startswith("<") and row["ζ"] == "-"
+
+
+def test_blockwise_profile_rss_equals_the_dense_least_squares():
+    """The profile's RSS projects each segment's trim and initial state out in O(n); it must
+    be the solution of one lstsq over all segments' block columns (the reference)."""
+    from mavid.identify.problem import Problem
+    from mavid.resolution import _design, _rss
+
+    rng = np.random.default_rng(4)
+    probs = []
+    for n in (120, 75, 200):
+        u = np.cumsum(rng.standard_normal(n)) * 0.1
+        probs.append(Problem(u - u.mean(), rng.standard_normal(n), 0, n, 0.02))
+    for T, zeta, delay in ((0.2, 0.7, 0.0), (0.05, 1.3, 0.03), (0.5, 0.3, -0.01)):
+        rss, k, r = _rss(probs, T, zeta, delay)
+        A = _design(probs, T, zeta, delay)
+        y = np.concatenate([p.y for p in probs])
+        coef, *_ = np.linalg.lstsq(A, y, rcond=None)
+        ref = y - A @ coef
+        assert k == pytest.approx(coef[0], rel=1e-9, abs=1e-12)
+        assert rss == pytest.approx(float(ref @ ref), rel=1e-9)
+        assert np.allclose(np.concatenate(r), ref, atol=1e-9)

@@ -22,6 +22,8 @@ from mavid.identify.problem import Fit, Problem, default_max_delay, oe_params
 from mavid.identify.result import Identification
 from mavid.identify.srivc import delay_start, initial_fit, output_cost, score_tests, srivc
 
+PARAMS3 = ("T", "zeta", "k")
+
 
 def _variances(f: Fit) -> dict[str, float]:
     """Variances of T, zeta, k, delay by the delta method on the SRIVC covariance."""
@@ -31,6 +33,24 @@ def _variances(f: Fit) -> dict[str, float]:
         return {"T": math.nan, "zeta": math.nan, "k": math.nan, "delay": math.nan}
     vT, vz = tz_variances(p1, p2, c[0, 0], c[0, 1], c[1, 1])
     return {"T": vT, "zeta": vz, "k": c[2, 2], "delay": c[6, 6]}
+
+
+def _marginal(prob: Problem, g: Fit, var: dict[str, float], dmax: float) -> dict[str, float]:
+    """Variances of a fit whose delay was fixed (dropped as insignificant, or held while the
+    initial state was dropped), as the model that frees it sees them: the free model's
+    variance (its covariance with T, zeta, k counted) plus the squared shift of one
+    free-delay step. A dropped delay of under a sample is often real (telemetry, actuators):
+    conditional on zero, T was +7 % off with 38 % coverage; held, T covered 75 %."""
+    p, _ = prob.srivc_step(g, True, dmax, dmax, rest=g.rest)
+    if p is None or not p.theta[0] > 0:
+        return var
+    vf = _variances(p)
+    out = dict(var)
+    old, new = oe_params(g.theta)[:3], oe_params(p.theta)[:3]
+    for name, a, b in zip(PARAMS3, old, new, strict=True):
+        if math.isfinite(vf[name]) and math.isfinite(var[name]):
+            out[name] = max(var[name], vf[name]) + (b - a) ** 2
+    return out
 
 
 def fit(prob: Problem, t: np.ndarray, name: str, delay: float | None = None,
@@ -58,8 +78,9 @@ def fit(prob: Problem, t: np.ndarray, name: str, delay: float | None = None,
         f = delay_start(prob, f, dmax)
     f, var = _delay_stage(prob, f, free, dmax, z_keep if select_delay else 0.0)
     f, rest = _prefer_rest(prob, f, dmax)
-    if rest:
-        var = {**_variances(f), "delay": var["delay"]}
+    if rest:  # refitted at its delay: the variances still count the delay's uncertainty
+        var = _marginal(prob, f, {**_variances(f), "delay": var["delay"]}, dmax) if free \
+            else {**_variances(f), "delay": var["delay"]}
     return _result(prob, t, name, f, var, free, dmax)
 
 
@@ -84,7 +105,7 @@ def _no_delay_stage(prob: Problem, f: Fit, dmax: float,
         free_fit = srivc(prob, _restart(f, 0.0), dmax=dmax)
         at_rest = _bic_keeps_rest(prob, g, free_fit)
     if at_rest and no_delay:
-        return g, {**_variances(g), "delay": dvar}
+        return g, _marginal(prob, g, {**_variances(g), "delay": dvar}, dmax)
     if not no_delay:
         return None
     # Not at rest: the free initial state, no delay, from stage 1 (not from the at-rest fit:
@@ -92,7 +113,7 @@ def _no_delay_stage(prob: Problem, f: Fit, dmax: float,
     g = free_fit or srivc(prob, _restart(f, 0.0), dmax=dmax)
     probe = _probe(prob, g, dmax, z_keep)
     if probe is not None and probe[1]:
-        return g, {**_variances(g), "delay": probe[0]}
+        return g, _marginal(prob, g, {**_variances(g), "delay": probe[0]}, dmax)
     return None
 
 
@@ -107,7 +128,7 @@ def _delay_stage(prob: Problem, f: Fit, free: bool, dmax: float,
         # Starting from the free fit, a few steps settle the small change (cheap).
         g = srivc(prob, _restart(f, 0.0), dmax=dmax, max_iter=6)
         if g.converged and g.theta[0] > 0:
-            f, var = g, {**_variances(g), "delay": var["delay"]}
+            f, var = g, _marginal(prob, g, {**_variances(g), "delay": var["delay"]}, dmax)
     return f, var
 
 
@@ -192,7 +213,8 @@ def rest_statistic(prob: Problem, f: Fit) -> float:
 def _prefer_rest(prob: Problem, f: Fit, dmax: float) -> tuple[Fit, bool]:
     """Backward elimination of the initial state: a window that starts at rest (the usual
     trial: the step comes after a quiet lead-in) gives T and zeta with two fewer nuisance
-    parameters. BIC-like threshold 2 ln N for the two dropped parameters. The delay is kept."""
+    parameters. BIC-like threshold 2 ln N for the two dropped parameters. The delay is kept
+    (refitting it at rest too wanders on short windows: T 0.09 -> 0.24 s, zeta 2.1)."""
     chi2 = rest_statistic(prob, f)
     if not (math.isfinite(chi2) and chi2 <= 2 * math.log(prob.n)):
         return f, False

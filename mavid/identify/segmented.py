@@ -278,25 +278,14 @@ def _problem(w: Window, hold: str) -> tuple[Problem, np.ndarray, float, float]:
 
 def _joint(probs: list[Problem], start: list[Fit], delay0: float, dmax: float,
            d: np.ndarray | None = None) -> JointFit:
-    """Free-delay joint fit, the noise model when needed, the delay fixed at zero again when
-    it is within half a sample of zero and not significant (threshold of the single fit:
-    max(1.96, sqrt(ln N)))."""
+    """Free-delay joint fit and the noise model when needed. The delay is never fixed at
+    zero again: a real delay of under a sample, fixed, goes into T and zeta (vx at 10 Hz: T
+    +7 %, zeta -19 %, both segments alike) and out of their intervals."""
     dt = probs[0].dt
     jf = joint_srivc(probs, start, free_delay=True, dmax=dmax, max_step=2 * dt, d=d)
     if d is None and jf.theta[0] > 0:
         jf = with_noise_model(probs, jf, dmax=dmax, max_step=2 * dt)
-    var = jf.variances()["delay"]
-    n = sum(p.n for p in probs)
-    # Only a delay within half a sample of zero is dropped: a real delay merely made
-    # insignificant by coloured noise, fixed at zero, goes into T (vy: +8 % in gusts).
-    if (math.isfinite(var) and abs(jf.delay) <= 0.5 * dt
-            and abs(jf.delay) <= max(Z95, math.sqrt(math.log(n))) * math.sqrt(var)):
-        fixed = [Fit(f.theta.copy(), f.rss, 0.0, rest=f.rest) for f in jf.fits]
-        g = joint_srivc(probs, fixed, free_delay=False, dmax=dmax, d=jf.noise, max_iter=15)
-        if g.theta[0] > 0 and g.cov is not None:
-            g.noise, g.extra["delay_var"] = jf.noise, var
-            return g
-    jf.extra["delay_var"] = var
+    jf.extra["delay_var"] = jf.variances()["delay"]
     return jf
 
 
