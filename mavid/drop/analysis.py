@@ -317,7 +317,7 @@ def analyse_drop(log: FlightLog | None, channels: dict[str, Channel | ChannelErr
     shifts = shifts_at(channels, excl[0], excl[1], method)
     kind, physics = PAYLOAD_DROP, ""
     if source == "detected":
-        if not any(_backs(c)[0] or _backs(c)[1] for c in shifts):
+        if not any(any(_backs(c)[:2]) for c in shifts):
             # A change statistic alone is not a drop: without one channel whose before/after
             # fits differ significantly (fits whose intervals may back it, see _backs) there
             # is nothing to report (real logs with model mismatch can raise the statistic).

@@ -21,8 +21,7 @@ from mavid.identify.outcome import build
 from mavid.identify.problem import Fit, Problem, default_max_delay, oe_params
 from mavid.identify.result import Identification
 from mavid.identify.srivc import delay_start, initial_fit, output_cost, score_tests, srivc
-
-PARAMS3 = ("T", "zeta", "k")
+from mavid.identify.trust import PARAMS
 
 
 def _variances(f: Fit) -> dict[str, float]:
@@ -47,7 +46,7 @@ def _marginal(prob: Problem, g: Fit, var: dict[str, float], dmax: float) -> dict
     vf = _variances(p)
     out = dict(var)
     old, new = oe_params(g.theta)[:3], oe_params(p.theta)[:3]
-    for name, a, b in zip(PARAMS3, old, new, strict=True):
+    for name, a, b in zip(PARAMS, old, new, strict=True):
         if math.isfinite(vf[name]) and math.isfinite(var[name]):
             out[name] = max(var[name], vf[name]) + (b - a) ** 2
     return out
