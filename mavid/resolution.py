@@ -39,10 +39,11 @@ import numpy as np
 from scipy import optimize, stats
 
 from mavid.identify.covariance import Z95, correlation_inflation
+from mavid.identify.evidence import VALIDATION_MARGIN
 from mavid.identify.intervals import MODEL_DOF, pooled_half
+from mavid.identify.lone import MIN_HALF
 from mavid.identify.problem import Problem, default_max_delay, simulate_window
 from mavid.identify.result import MIN_FIT_PERCENT, Identification, nrmse_fit
-from mavid.identify.segmented import MIN_HALF, VALIDATION_MARGIN
 from mavid.identify.trust import TRUST_HALF_WIDTH
 
 MAX_BOUND_SAMPLES = 4.0  # T_upper beyond this many samples: not a bound on fast dynamics

@@ -182,22 +182,22 @@ def test_noise_model_of_a_blown_up_residual_is_none_not_a_crash():
 
 
 def test_a_diverged_joint_fit_is_not_reported():
+    from mavid.identify.evidence import SegmentEvidence, sane
     from mavid.identify.joint import JointFit, theta_from
     from mavid.identify.problem import Fit
-    from mavid.identify.segmented import SegmentEvidence, _sane
 
     own = identify(*gusts.windows(*_flight(5, 0.0, kinds=("step",)))[0])
     ev = [SegmentEvidence(0.0, 1.0, own=own, used=True)]
     good = JointFit([Fit(theta_from(0.4, 0.7, 1.3, 0.0, 0.0, 0.0), 0.0, 0.03)])
     unstable = JointFit([Fit(theta_from(0.4, -1.5, 1.3, 0.0, 0.0, 0.0), 0.0, 0.03)])
     blown = JointFit([Fit(theta_from(0.4, 0.7, 1.3, np.nan, 0.0, 0.0), 0.0, 0.03)])
-    assert _sane(good, ev) and not _sane(unstable, ev) and not _sane(blown, ev)
+    assert sane(good, ev) and not sane(unstable, ev) and not sane(blown, ev)
 
 
 def test_a_lone_segment_whose_default_fit_diverged_gets_the_output_error_fit():
     from dataclasses import replace
 
-    from mavid.identify.segmented import _lone_fit
+    from mavid.identify.lone import lone_fit
     from mavid.identify.trust import diverged
 
     t, u, y = _flight(6, 0.02, kinds=("step",))
@@ -207,7 +207,7 @@ def test_a_lone_segment_whose_default_fit_diverged_gets_the_output_error_fit():
     ran_away = replace(own, zeta=-1.6, fit_percent=-1e50, T_ci=(np.nan, np.nan),
                        warnings=[])
     assert diverged(ran_away)
-    r = _lone_fit(ran_away, w, "zoh", None, "roll")
+    r = lone_fit(ran_away, w, "zoh", None, "roll")
     assert r.method == "oe" and not r.trustworthy
     assert any("diverged" in m for m in r.warnings)
     for a in ("T", "zeta", "k"):

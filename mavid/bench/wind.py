@@ -124,6 +124,7 @@ def fly(plan: dict, directory: str) -> dict:
         r = parts.get((row["channel"], row["side"]))
         row["interval_parts"] = None if r is None else r.interval_parts
         row["noise_model"] = None if r is None else r.noise_model
+        row["imprecise_only"] = None if r is None else r.imprecise_only
     if not plan.get("keep"):
         path.unlink(missing_ok=True)
         sitl.truth_path(path).unlink(missing_ok=True)

@@ -1,0 +1,146 @@
+"""A channel with one usable segment: its own fit (delay kept free, the output-error
+reference when SRIVC ran away, or the filter-error model when it wins) and the
+evidence of its two halves fitted apart (mavid.identify.segmented).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+
+from mavid.errors import MavidError
+from mavid.identify.channel_result import channel_result, set_intervals
+from mavid.identify.evidence import (
+    VALIDATION_MARGIN,
+    SegmentEvidence,
+    Window,
+    fit_with_evidence,
+    problem_of,
+    sane,
+)
+from mavid.identify.fem_select import choose, lone_joint
+from mavid.identify.intervals import halves_sd
+from mavid.identify.problem import default_max_delay
+from mavid.identify.result import Identification
+from mavid.identify.trust import PARAMS, diverged
+
+# A lone segment is split in two halves of at least this length [s] to earn trust.
+MIN_HALF = 4.0
+
+
+def lone_fit(own: Identification, w: Window, hold: str, max_delay: float | None,
+              name: str) -> Identification:
+    """The lone segment's fit: own, or when its delay was dropped as insignificant, the
+    fit that keeps it free (in gusts or with a short window a real delay is often
+    insignificant, and fixed at zero it goes into T: calm air T +6-8 %, its interval
+    missing the truth); when the default fit diverged, the output-error reference
+    (untrusted: slow, but a model with an interval where SRIVC gave none)."""
+    from mavid.identify import identify
+
+    if own.method == "default" and diverged(own):
+        try:
+            with np.errstate(all="ignore"):
+                r = identify(*w, method="oe", input_hold=hold, name=name, max_delay=max_delay)
+        except (MavidError, ValueError, ArithmeticError, np.linalg.LinAlgError):
+            return own
+        if r.T > 0 and not diverged(r):
+            r.warn("the default estimator diverged on this segment: the output-error "
+                   "reference fit is reported")
+            return r
+        return own
+    return _free_delay(own, w, hold, max_delay, name)
+
+
+def _free_delay(own: Identification, w: Window, hold: str, max_delay: float | None,
+                name: str) -> Identification:
+    """own, or when its delay was dropped as insignificant, the fit that keeps it free."""
+    from mavid.identify import identify
+
+    if own.method != "default" or own.delay != 0.0:
+        return own
+    try:
+        with np.errstate(all="ignore"):
+            r = identify(*w, input_hold=hold, name=name, max_delay=max_delay,
+                         select_delay=False)
+    except (MavidError, ValueError, ArithmeticError, np.linalg.LinAlgError):
+        return own
+    return own if r.T <= 0 or diverged(r) else r
+
+
+def lone_filter_error(own: Identification, w: Window, hold: str, max_delay: float | None,
+                       e: SegmentEvidence, all_ev: list[SegmentEvidence]
+                       ) -> Identification | None:
+    """The lone segment's filter-error fit when it beats its own (mavid.identify.fem_select),
+    as the channel's result (its intervals the model's; the halves may widen them)."""
+    if own.noise_model == "white" or own.method != "default":
+        return None
+    data = [problem_of(w, hold)]
+    prob = data[0][0]
+    jf = lone_joint(prob, own.T, own.zeta, own.k, own.delay)
+    g = choose([prob], jf, default_max_delay(prob, max_delay))
+    if g is jf or not sane(g, [e], [prob]):
+        return None
+    return channel_result(data, g, [], [e], all_ev, [w], [0])
+
+
+def lone_result(own: Identification, all_ev: list[SegmentEvidence]) -> Identification:
+    """The channel's result from its one usable segment: that segment's own fit (the
+    same estimator, noise model included; a joint refit from it can only drift), its
+    intervals the model's with no evidence yet (Student t; the halves may widen them)."""
+    half = {a: (getattr(own, f"{a}_ci")[1] - getattr(own, f"{a}_ci")[0]) / 2 for a in PARAMS}
+    res = replace(own, warnings=list(own.warnings))
+    res.segments = [e.to_dict() for e in all_ev]
+    res.interval_parts = {"model": half, "S": 0}
+    set_intervals(res, None, 0)
+    res.warn("one excitation segment only: no segment left out to validate on; "
+             "intervals from its own fit and its two halves", untrustworthy=False)
+    return res
+
+
+def widen_by_halves(res: Identification, halves: list[tuple] | None) -> None:
+    """A lone segment's intervals pooled with what its two halves' estimates say."""
+    if halves is not None:
+        res.interval_parts["halves"] = [list(h) for h in halves]
+        set_intervals(res, halves_sd(halves), 1)
+
+
+def split_half(res: Identification, w: Window, hold: str, max_delay: float | None,
+                name: str) -> list[tuple[float, float, float]] | None:
+    """A lone segment earns trust on its own halves: each half fitted alone must agree with
+    the other (within the intervals) and the model of one must predict the other. Returns
+    the halves' (T, zeta, k), None when they cannot be fitted."""
+    from mavid.identify import identify
+
+    t, u, y = w
+    mid = t.size // 2
+    halves = [(t[:mid], u[:mid], y[:mid]), (t[mid:], u[mid:], y[mid:])]
+    if min(h[0].size for h in halves) < 20 or t[mid - 1] - t[0] < MIN_HALF:
+        res.warn("one excitation segment only, too short to split: trust cannot be earned on "
+                 "data the fit did not see")
+        return None
+    evs = []
+    for h in halves:
+        try:
+            with np.errstate(all="ignore"):
+                r = identify(*h, input_hold=hold, name=name)
+        except (MavidError, ValueError, ArithmeticError, np.linalg.LinAlgError):
+            r = None
+        if r is None or not (r.T > 0 and math.isfinite(r.fit_percent)):
+            res.warn("one excitation segment only, and a half of it cannot be identified "
+                     "alone: trust cannot be earned")
+            return None
+        evs.append(SegmentEvidence(float(h[0][0]), float(h[0][-1]), own=r, used=True))
+    with np.errstate(all="ignore"):
+        jf, _ = fit_with_evidence([problem_of(h, hold) for h in halves], evs, max_delay,
+                                   select=False)
+    if jf is None or not all(e.agrees for e in evs) or any(
+            not e.validation_fit_percent >= e.joint_fit_percent - VALIDATION_MARGIN
+            for e in evs):
+        v = ", ".join(f"{e.validation_fit_percent:.0f} %" for e in evs)
+        res.warn("one excitation segment only, and its halves disagree or do not predict "
+                 f"each other (predicted at {v}; max |z| "
+                 f"{max(e.z for e in evs):.1f})")
+    res.validation_fit_percent = float(np.mean([e.validation_fit_percent for e in evs]))
+    return [(e.own.T, e.own.zeta, e.own.k) for e in evs]
