@@ -42,8 +42,11 @@ PARAMS = ("T", "zeta", "k")
 # and `mavid bench gusts --seed 5/6` (not the benchmarks' seed 0).
 MODEL_DOF = 5
 WHITE_DOF = 30
-# ... and when the filter-error model (disturbance at the plant input) was chosen.
-FEM_DOF = 5
+# ... and when the filter-error model (disturbance at the plant input) was chosen: its
+# innovations are white when the model holds, so its covariance is worth what a white
+# residual's is (at 5, as for an AR model, its fits covered 99 % on bench wind --seed 7:
+# light T, severe T and zeta; at 30, 91-98 % in every cell, no fit > 15 % off trusted).
+FEM_DOF = WHITE_DOF
 # Level of the F test by which the segments' evidence overrules the model variance.
 CONTRADICT_ALPHA = 0.05
 
