@@ -104,3 +104,18 @@ def test_white_residual_keeps_rivc_without_trying():
     jf = _rivc(probs)
     assert jf.noise is None
     assert choose(probs, jf, 0.3) is jf and "selection" not in jf.extra
+
+
+def test_a_lone_filter_error_fit_off_its_halves_gets_their_scatter_around_it():
+    import math
+
+    from mavid.identify.intervals import halves_sd
+
+    halves = [(0.92, 0.94, 2.93), (0.89, 1.10, 3.00)]
+    spread = halves_sd(halves)
+    mean = tuple((a + b) / 2 for a, b in zip(*halves, strict=True))
+    centred = halves_sd(halves, mean)
+    assert all(math.isclose(spread[a], centred[a]) for a in spread)
+    off = halves_sd(halves, (0.80, 1.275, 3.39))  # the estimate outside both halves
+    assert all(off[a] > spread[a] for a in spread)
+    assert math.isclose(off["zeta"], math.hypot(0.94 - 1.275, 1.10 - 1.275) / math.sqrt(2))

@@ -97,8 +97,14 @@ def scatter_sd(est: dict[str, float], owns: list, model_sd: dict[str, float]
     return scale, {a: scale[a] * model_sd[a] for a in PARAMS}
 
 
-def halves_sd(halves: list[tuple[float, float, float]]) -> dict[str, float]:
+def halves_sd(halves: list[tuple[float, float, float]],
+              around: tuple[float, float, float] | None = None) -> dict[str, float]:
     """The standard deviation of a whole segment's estimate that its two halves' estimates
-    (T, zeta, k each) imply: |theta_1 - theta_2| / 2."""
+    (T, zeta, k each) imply: |theta_1 - theta_2| / 2; with `around` (the whole segment's
+    estimate), their rms scatter about it, sqrt(((theta_1 - c)^2 + (theta_2 - c)^2) / 2):
+    the same where the estimate is the halves' mean, wider where it lies off them."""
     (a1, a2) = halves
-    return {a: abs(x - y) / 2 for a, x, y in zip(PARAMS, a1, a2, strict=True)}
+    if around is None:
+        return {a: abs(x - y) / 2 for a, x, y in zip(PARAMS, a1, a2, strict=True)}
+    return {a: math.sqrt(((x - c) ** 2 + (y - c) ** 2) / 2)
+            for a, x, y, c in zip(PARAMS, a1, a2, around, strict=True)}

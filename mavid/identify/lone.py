@@ -100,10 +100,16 @@ def lone_result(own: Identification, all_ev: list[SegmentEvidence]) -> Identific
 
 
 def widen_by_halves(res: Identification, halves: list[tuple] | None) -> None:
-    """A lone segment's intervals pooled with what its two halves' estimates say."""
+    """A lone segment's intervals pooled with what its two halves' estimates say. For a
+    filter-error fit that is their scatter around its estimate: the halves are RIVC fits,
+    and where the whole segment's filter-error estimate lies outside both, that offset is
+    evidence too (bench wind seed 0 at FEM_DOF 30: altitude zeta 1.275 beside halves of
+    0.94 and 1.10, truth 1.085, was trusted 17.5 % off on their spread alone)."""
     if halves is not None:
         res.interval_parts["halves"] = [list(h) for h in halves]
-        set_intervals(res, halves_sd(halves), 1)
+        fem = "filter-error" in res.noise_model
+        around = tuple(getattr(res, a) for a in PARAMS) if fem else None
+        set_intervals(res, halves_sd(halves, around), 1)
 
 
 def split_half(res: Identification, w: Window, hold: str, max_delay: float | None,
