@@ -1,5 +1,6 @@
 """mavid: identification of second-order UAV motion-channel models from pilot input and response."""
 
+import mavid.threads  # noqa: F401  (first: one BLAS thread, before numpy loads)
 from mavid.errors import (
     ChannelError,
     DataError,

@@ -392,7 +392,7 @@ def bound_fast(res: Identification, windows: list[Window],
     # this model's reasons replace them; its notes (what was left out) stay
     notes = [w for w in res.warnings if w not in res.reasons and not _about_t(w)
              and not w.startswith("delay ") and "intervals widened" not in w]
-    res.warnings, res.reasons = notes, []
+    res.warnings, res.reasons, res.reason_codes = notes, [], []
     res.imprecise_only = False  # the T/zeta intervals back no claim (a drop's shift)
     for r in ff.reasons:
         res.warn(r)

@@ -7,6 +7,7 @@ Python API:
 Command line: `python -m sitl --help` or `mavid sim --help`.
 """
 
+import mavid.threads  # noqa: F401  (first: one BLAS thread, before numpy loads)
 from sitl.lockstep import Flight, record, simulate
 from sitl.scenario import Scenario, list_scenarios, load_scenario, resolve
 from sitl.tlog import truth_path

@@ -7,6 +7,8 @@ from pathlib import Path
 
 import pytest
 
+import mavid.threads  # noqa: F401  (one BLAS thread before any test module loads numpy)
+
 os.environ.setdefault("MPLBACKEND", "Agg")
 
 # ../shared/refdata/logs beside the checkout; MAVID_REFDATA points elsewhere (a worktree)

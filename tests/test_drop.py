@@ -166,10 +166,16 @@ def test_detected_change_in_gusts_counts_a_low_fit_percent_on_T_only():
     a, b = SecondOrder(0.25, 0.5, 0.5), SecondOrder(0.2, 0.625, 0.5)
     pre, post = _fit(a, 1), _fit(b, 2)
     assert drop_physics([ChannelShift("roll", pre, post)])[0] == "payload drop"
+    from mavid.identify.outcome import quality_warnings
+
     low = copy.deepcopy(post)
-    low.warn("fit 55 % is below 60 %: the second-order model explains the response poorly")
     low.fit_percent = 55.0
+    quality_warnings(low)  # the estimators' own check words the reason; its code is read
+    assert low.reason_codes == ["low_fit"]
     assert not low.intervals_usable and _gust_usable(low)
+    reworded = copy.deepcopy(post)
+    reworded.warn("any wording at all", code="low_fit")
+    assert _gust_usable(reworded)
     shift = [ChannelShift("roll", pre, low)]
     assert drop_physics(shift)[0] == "change of dynamics"  # offline default: trusted only
     assert drop_physics(shift, gusty=True)[0] == "payload drop"

@@ -333,13 +333,13 @@ def _gust_usable(r: Identification) -> bool:
     the response lowers it even for the right model) or for an imprecise interval, whose fit
     and T precision still pass what the placement itself needs (mavid.detect.refine)."""
     from mavid.detect.refine import MAX_REL_T_CI, MIN_REFINE_FIT
+    from mavid.identify.result import REASON_IMPRECISE, REASON_LOW_FIT
 
     if r.intervals_usable:
         return True
-    low_fit = [w for w in r.reasons if w.startswith("fit ") and "is below" in w]
-    rest = [w for w in r.reasons if w not in low_fit]
+    codes = set(r.reason_codes)
     lo, hi = r.T_ci
-    return bool(low_fit and all("not determined well enough" in w for w in rest)
+    return bool(REASON_LOW_FIT in codes and codes <= {REASON_LOW_FIT, REASON_IMPRECISE}
                 and r.fit_percent > MIN_REFINE_FIT and r.T > 0 and math.isfinite(hi - lo)
                 and (hi - lo) / r.T <= MAX_REL_T_CI)
 

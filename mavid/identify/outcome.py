@@ -8,7 +8,13 @@ import numpy as np
 
 from mavid.identify.covariance import interval
 from mavid.identify.problem import Problem, simulate_window
-from mavid.identify.result import MIN_FIT_PERCENT, NAN_CI, Identification, nrmse_fit
+from mavid.identify.result import (
+    MIN_FIT_PERCENT,
+    NAN_CI,
+    REASON_LOW_FIT,
+    Identification,
+    nrmse_fit,
+)
 from mavid.numfmt import fit_text, num_text
 
 # Output-error parameter vector used by the OE fit and the re-simulation.
@@ -55,7 +61,7 @@ def quality_warnings(res: Identification) -> None:
         res.warn("fit % undefined: the response is constant")
     elif res.fit_percent < MIN_FIT_PERCENT:
         res.warn(f"fit {fit_text(res.fit_percent)} % is below {MIN_FIT_PERCENT:.0f} %: the "
-                 "second-order model explains the response poorly")
+                 "second-order model explains the response poorly", code=REASON_LOW_FIT)
 
 
 def parameter_warnings(T: float, zeta: float, k: float, T_ci: tuple[float, float],

@@ -15,6 +15,10 @@ NAN_CI: Interval = (math.nan, math.nan)
 
 # Below this NRMSE fit the model explains too little of the response to be trusted.
 MIN_FIT_PERCENT = 60.0
+#: Kinds of untrustworthy reasons (Identification.reason_codes).
+REASON_LOW_FIT = "low_fit"  # fit % below MIN_FIT_PERCENT
+REASON_IMPRECISE = "imprecise"  # an interval too wide for the trust bar (mavid.identify.trust)
+REASON_OTHER = "other"
 
 
 @dataclass
@@ -60,8 +64,10 @@ class Identification:
     # untrustworthy only because an interval is too wide to vouch for every parameter
     # (mavid.identify.trust): the intervals still support what they exclude (a drop's shift)
     imprecise_only: bool = False
-    # the untrustworthy warnings (each a reason `trustworthy` is False)
+    # the untrustworthy warnings (each a reason `trustworthy` is False), and beside each its
+    # kind for code that reads them (REASON_* below), so no caller parses the wording
     reasons: list[str] = field(default_factory=list)
+    reason_codes: list[str] = field(default_factory=list)
     # T below what the samples resolve (mavid.resolution): its 95 % upper bound [s]; T and
     # zeta are then not reported, and these parameters are trusted on their own evidence
     T_upper: float | None = None
@@ -72,16 +78,24 @@ class Identification:
     y_model: np.ndarray | None = field(default=None, repr=False)
     u: np.ndarray | None = field(default=None, repr=False)
 
+    def __post_init__(self) -> None:
+        # dataclasses.replace passes the lists on: a copy must not warn into its original
+        self.warnings, self.reasons = list(self.warnings), list(self.reasons)
+        self.reason_codes = list(self.reason_codes)
+
     @property
     def model(self) -> SecondOrder:
         return SecondOrder(self.T, max(self.zeta, 0.0), self.k, max(self.delay, 0.0), self.bias)
 
-    def warn(self, message: str, untrustworthy: bool = True, *, imprecise: bool = False) -> None:
+    def warn(self, message: str, untrustworthy: bool = True, *, imprecise: bool = False,
+             code: str = "") -> None:
         """Add a warning; untrustworthy ones clear `trustworthy` (imprecise=True: the reason
-        is only an interval too wide for the trust bar, see `imprecise_only`)."""
+        is only an interval too wide for the trust bar, see `imprecise_only`). code: the
+        reason's kind (REASON_*; default REASON_IMPRECISE when imprecise, else REASON_OTHER)."""
         self.warnings.append(message)
         if untrustworthy:
             self.reasons.append(message)
+            self.reason_codes.append(code or (REASON_IMPRECISE if imprecise else REASON_OTHER))
             self.imprecise_only = imprecise and (self.trustworthy or self.imprecise_only)
             self.trustworthy = False
 
