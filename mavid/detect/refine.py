@@ -16,6 +16,13 @@ Each channel's cost is scaled by its residual variance times its residuals' long
 fits as fitted. The side fits are estimates, though, and in gusts that set held the truth in
 only 83 % of Dryden flights: the reported set is the hull of the sets with each side's T at
 the ends of its 95 % interval, each at OVERDISPERSION x 7.35 (calibrated, see there).
+A channel whose errors are larger than its noise model says (model error: a stick logged at
+10 Hz, gusts the whitening misses) can narrow that set on its own: the hull also takes the
+set of the sum in which each channel's cost is divided by its own overdispersion, measured by
+switching in placebo windows where one side model is known to hold (`dispersion`). The point
+estimate stays that of the costs as they are (on SITL flights outside the bench's seeds,
+placing with the divided costs lost a detection and moved the median error up in 3 of 5
+cases).
 """
 
 from __future__ import annotations
@@ -44,6 +51,15 @@ NOISE_SPAN = 20.0  # [s] of the old model's output error that its noise model is
 #: and OU air, 158 detections): at 1 the set held the truth in 83 % (Dryden) / 96 % (OU),
 #: at 2 in 95 % / 100 % before the side-T bounds below widen it further.
 OVERDISPERSION = 2.0
+#: Placebo windows on each side: stretches as long as the window where one side model is
+#: known to hold (the old model before the window, the new one after it). A switch there
+#: gains only by chance, P(gain > x) = exp(-x/2) (mean 2), if the channel's cost is a
+#: calibrated log-likelihood ratio; a channel whose placebo gains are larger (model error that
+#: its noise model does not know: a stick logged at 10 Hz, gusts that the whitening misses)
+#: has its cost divided by mean gain / 2 in the set that widens the 95 % interval.
+PLACEBOS = 2
+PLACEBO_MIN_RANGE = 4.0  # least cost range [LR units] of a placebo window that says anything
+MAX_DISPERSION = 25.0
 
 
 @dataclass
@@ -226,6 +242,44 @@ def _side_fits(d: ChannelData, lo_w: float, hi_w: float) -> list | None:
     return fits if all(_usable(f) for f in fits) else None
 
 
+def _placebo_gain(d: ChannelData, m: np.ndarray, pre: SecondOrder, post: SecondOrder,
+                  a: float, b: float, ar: np.ndarray | None, scale: float,
+                  truth_at_end: bool) -> float | None:
+    """Scaled cost gain of the best switch pre -> post in [a, b] [s] over the switch that is
+    true there (at the end: no change; at the start: the new model all through); None
+    when the window is out of the data or says nothing (cost range < PLACEBO_MIN_RANGE)."""
+    i0 = int(np.searchsorted(d.t, a - LEAD))
+    w0 = int(np.searchsorted(d.t, a))
+    i1 = int(np.searchsorted(d.t, b)) + 1
+    if i0 < 1 or i1 > d.t.size or i1 - w0 < 10 or np.count_nonzero(m[w0:i1]) < 10:
+        return None
+    if not d.valid[i0:i1].all():
+        return None
+    cost = switched_costs(d.t, d.u, d.y, m, pre, post, i0, i1, w0, ar)[0] / scale
+    if float(cost.max() - cost.min()) < PLACEBO_MIN_RANGE:
+        return None
+    return float((cost[-1] if truth_at_end else cost[0]) - cost.min())
+
+
+def dispersion(d: ChannelData, m: np.ndarray, fits: list, ar: np.ndarray | None,
+               scale: float, lo: float, hi: float) -> float:
+    """The channel's overdispersion (>= 1): mean placebo gain / 2 over PLACEBOS windows as
+    long as [lo, hi] [s] on each side of it (see PLACEBOS), 1 when none says anything."""
+    span = hi - lo
+    pre, post = fits[0].model, fits[1].model
+    gains = []
+    for j in range(PLACEBOS):
+        end = lo - 0.5 - j * span
+        start = hi + 0.5 + j * span
+        for a, b, at_end in ((end - span, end, True), (start, start + span, False)):
+            g = _placebo_gain(d, m, pre, post, a, b, ar, scale, at_end)
+            if g is not None:
+                gains.append(g)
+    if not gains:
+        return 1.0
+    return float(min(max(np.mean(gains) / 2.0, 1.0), MAX_DISPERSION))
+
+
 def _usable(f) -> bool:
     """A side fit good enough to simulate the channel across the window."""
     lo, hi = f.T_ci
@@ -262,6 +316,7 @@ def refine_change(data: list[ChannelData], lo: float, hi: float,
     interval (for every channel at once), so it carries the side fits' uncertainty."""
     taus = np.arange(lo, hi + step / 2, step)
     total = np.zeros(taus.size)
+    damped = np.zeros(taus.size)  # each channel's cost over its placebo overdispersion
     moved = np.zeros((4, taus.size))
     fits_by = {}
     dt_max = step
@@ -282,9 +337,11 @@ def refine_change(data: list[ChannelData], lo: float, hi: float,
             s2 = float(np.mean([f.residual_rms**2 for f in fits]))
         dt = float(d.t[1] - d.t[0])
         scale = max(s2, 1e-12) * long_run(res, max(1, int(round(MAX_LAG / dt))))
+        phi = dispersion(d, m, fits, ar, scale, lo, hi)
         # a switch at sample i covers every change time in (t[i-1], t[i]]
         j = np.clip(np.searchsorted(d.t[w0:i1], taus - 1e-9), 0, cost.size - 1)
         total += cost[j] / scale
+        damped += cost[j] / (scale * phi)
         for k, (a, b) in enumerate(_bounds(fits)[:4]):
             moved[k] += switched_costs(d.t, d.u, d.y, m, a, b, i0, i1, w0, ar)[0][j] / scale
         fits_by[d.name] = (fits[0], fits[1])
@@ -294,6 +351,8 @@ def refine_change(data: list[ChannelData], lo: float, hi: float,
     total -= total.min()
     gain = float(min(total[0], total[-1]))
     ends = [_set(c, taus) for c in (total, *moved) if np.any(c)]
+    if np.any(damped):  # where no overdispersed channel places the change alone
+        ends.append(_set(damped - damped.min(), taus))
     # A change inside a sample interval is modelled by the switch at either end of it, and
     # the samples' own time stamps are only good to a sample: one sample more each side.
     lo_t = min(e[0] for e in ends) - dt_max

@@ -76,7 +76,8 @@ def _side(r: Identification | str) -> dict:
     if isinstance(r, str):
         return {"error": r}
     keep = ("T", "zeta", "k", "delay", "T_ci", "zeta_ci", "k_ci", "fit_percent", "t_start",
-            "t_end", "n_samples", "trustworthy", "warnings")
+            "t_end", "n_samples", "noise_model", "validation_fit_percent", "trustworthy",
+            "warnings")
     d = r.to_dict()
     return {k: d[k] for k in keep if k in d}
 
