@@ -3,8 +3,9 @@
 mavid's matrices are small (a few states; least squares over a few columns), where OpenBLAS's
 threads only wait on each other, and on a busy machine on the other processes: measured at a
 load of 13 on 2 cores, scipy.linalg.expm of a 6 x 6 matrix took 1.35 ms with OpenBLAS's
-default threads and 23 us with one, and one silent-drop analysis 77 s against 13 s. A value
-the user set stays; when numpy was imported before mavid, this has no effect.
+default threads and 23 us with one, and one silent-drop flight with its analysis 77 s
+against 13 s. A value the user set stays; when numpy was imported before mavid, this has no
+effect.
 """
 
 from __future__ import annotations

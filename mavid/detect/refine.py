@@ -352,7 +352,7 @@ def refine_change(data: list[ChannelData], lo: float, hi: float,
     gain = float(min(total[0], total[-1]))
     ends = [_set(c, taus) for c in (total, *moved) if np.any(c)]
     if np.any(damped):  # where no overdispersed channel places the change alone
-        ends.append(_set(damped - damped.min(), taus))
+        ends.append(_set(damped, taus))
     # A change inside a sample interval is modelled by the switch at either end of it, and
     # the samples' own time stamps are only good to a sample: one sample more each side.
     lo_t = min(e[0] for e in ends) - dt_max

@@ -90,7 +90,7 @@ def lone_result(own: Identification, all_ev: list[SegmentEvidence]) -> Identific
     same estimator, noise model included; a joint refit from it can only drift), its
     intervals the model's with no evidence yet (Student t; the halves may widen them)."""
     half = {a: (getattr(own, f"{a}_ci")[1] - getattr(own, f"{a}_ci")[0]) / 2 for a in PARAMS}
-    res = replace(own, warnings=list(own.warnings))
+    res = replace(own)  # its own lists (Identification.__post_init__)
     res.segments = [e.to_dict() for e in all_ev]
     res.interval_parts = {"model": half, "S": 0}
     set_intervals(res, None, 0)
