@@ -15,7 +15,17 @@ from scipy import signal
 
 def expm2(A: np.ndarray, h: float) -> np.ndarray:
     """e^(A h) for a real 2x2 A (Cayley-Hamilton with the eigenvalues' mean and spread)."""
-    a, b, c, d = A[0, 0] * h, A[0, 1] * h, A[1, 0] * h, A[1, 1] * h
+    a, b, c, d = _scaled(A, h)
+    return np.array(_expm2(a, b, c, d)).reshape(2, 2)
+
+
+def _scaled(A: np.ndarray, h: float) -> tuple[float, float, float, float]:
+    a, b, c, d = np.asarray(A, dtype=float).ravel().tolist()
+    return a * h, b * h, c * h, d * h
+
+
+def _expm2(a: float, b: float, c: float, d: float) -> tuple[float, float, float, float]:
+    """e^M of M = [[a, b], [c, d]] row-major, in Python floats (every filter builds one)."""
     s = 0.5 * (a + d)
     q2 = 0.25 * (a - d) ** 2 + b * c  # ((eig1 - eig2)/2)^2
     if q2 > 1e-12:  # real eigenvalues s +- q: e^s cosh q, e^s sinh(q)/q without overflow
@@ -30,7 +40,7 @@ def expm2(A: np.ndarray, h: float) -> np.ndarray:
         else:  # near-repeated eigenvalues: series of cosh and sinh(q)/q in q^2
             ch = es * (1.0 + q2 / 2 + q2 * q2 / 24)
             sh = es * (1.0 + q2 / 6 + q2 * q2 / 120)
-    return np.array([[ch + sh * (a - s), sh * b], [sh * c, ch + sh * (d - s)]])
+    return ch + sh * (a - s), sh * b, sh * c, ch + sh * (d - s)
 
 
 def _exp(x: float) -> float:
@@ -49,12 +59,12 @@ def discretise(A: np.ndarray, B: np.ndarray, h: float) -> tuple[np.ndarray, np.n
     Gamma: response to an input held at 1; Gamma_ramp: to an input ramping 0 -> 1 over h.
     Scalar arithmetic on purpose: this runs for every filter and every candidate delay.
     """
-    phi = expm2(A, h)
+    a, b, c, d = _scaled(A, h)
+    e = _expm2(a, b, c, d)
+    phi = np.array(e).reshape(2, 2)
     if h == 0:
         return phi, np.zeros(2), np.zeros(2)
-    a, b, c, d = (float(A[0, 0]) * h, float(A[0, 1]) * h, float(A[1, 0]) * h,
-                  float(A[1, 1]) * h)
-    b0, b1 = float(B[0]), float(B[1])
+    b0, b1 = np.asarray(B, dtype=float).tolist()
     if max(abs(a) + abs(b), abs(c) + abs(d)) < 0.05:
         # Small steps: the closed forms below cancel; Gamma = h sum (Ah)^n B/(n+1)!,
         # Gamma_ramp = h sum (Ah)^n B/(n+2)! converge to rounding in 9 terms.
@@ -71,7 +81,7 @@ def discretise(A: np.ndarray, B: np.ndarray, h: float) -> tuple[np.ndarray, np.n
     # G = A^-1 (Phi - I) = integral of e^(A s) ds over [0, h]; H h = A^-1 (G - h I)
     det = (a * d - b * c) / (h * h)
     i11, i12, i21, i22 = d / h / det, -b / h / det, -c / h / det, a / h / det
-    p11, p12, p21, p22 = phi[0, 0] - 1.0, phi[0, 1], phi[1, 0], phi[1, 1] - 1.0
+    p11, p12, p21, p22 = e[0] - 1.0, e[1], e[2], e[3] - 1.0
     g11, g12 = i11 * p11 + i12 * p21, i11 * p12 + i12 * p22
     g21, g22 = i21 * p11 + i22 * p21, i21 * p12 + i22 * p22
     q11, q12, q21, q22 = g11 - h, g12, g21, g22 - h

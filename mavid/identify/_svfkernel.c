@@ -61,19 +61,38 @@ void mavid_svf_columns(size_t n, const double *c, const double *y, const double 
 {
     double *c0 = X, *c1 = X + n, *c2 = X + 2 * n, *c3 = X + 3 * n, *c4 = X + 4 * n,
            *c5 = X + 5 * n, *c6 = X + 6 * n;
-    mavid_svf_foh(n, c, y, target, c1, c0);
-    for (size_t k = 0; k < n; ++k) {
-        c0[k] = -c0[k];
-        c1[k] = -c1[k];
-    }
-    run3(n, c + PHI, v, n + 1, c + U0, c + U1, c + U2, 0.0, 0.0, c2, c6);
-    /* F 1: x[k+1] = phi x[k] + gam; F delta: x[k] = phi^k B */
+    /* Four independent recursions in one loop (their latencies overlap), each with exactly
+     * the arithmetic of run3 / mavid_svf_foh: y interpolated (F y, s F y, then s^2 F y), the
+     * delayed input (F u_d, s F u_d), F 1 (x[k+1] = phi x[k] + gam), F delta (phi^k B). */
     const double p11 = c[PHI], p12 = c[PHI + 1], p21 = c[PHI + 2], p22 = c[PHI + 3];
+    const double gy0 = c[GAM] - c[RAMP], gy1 = c[GAM + 1] - c[RAMP + 1];
+    const double ry0 = c[RAMP], ry1 = c[RAMP + 1];
+    const double a0 = c[U0], a1 = c[U0 + 1], b0 = c[U1], b1 = c[U1 + 1], e0 = c[U2],
+                 e1 = c[U2 + 1];
+    const double d1 = c[D1], d2 = c[D2];
+    double y0 = 0.0, y1 = 0.0, u0 = 0.0, u1 = 0.0;
     double s0 = 0.0, s1 = 0.0, i0 = c[BVEC], i1 = c[BVEC + 1];
     for (size_t k = 0; k < n; ++k) {
+        target[k] = y0;
+        c1[k] = -y1;
+        c0[k] = -((y[k] - y0 - d1 * y1) / d2);
+        c2[k] = u0;
+        c6[k] = u1;
         c3[k] = s0;
         c4[k] = i0;
         c5[k] = i1;
+        if (k + 1 < n) {
+            const double ya = y[k], yb = y[k + 1], yc = k + 2 < n ? y[k + 2] : 0.0;
+            const double ny0 = p11 * y0 + p12 * y1 + gy0 * ya + ry0 * yb + 0.0 * yc;
+            const double ny1 = p21 * y0 + p22 * y1 + gy1 * ya + ry1 * yb + 0.0 * yc;
+            const double va = v[k], vb = v[k + 1], vc = k + 2 < n + 1 ? v[k + 2] : 0.0;
+            const double nu0 = p11 * u0 + p12 * u1 + a0 * va + b0 * vb + e0 * vc;
+            const double nu1 = p21 * u0 + p22 * u1 + a1 * va + b1 * vb + e1 * vc;
+            y0 = ny0;
+            y1 = ny1;
+            u0 = nu0;
+            u1 = nu1;
+        }
         const double ns0 = p11 * s0 + p12 * s1 + c[GAM], ns1 = p21 * s0 + p22 * s1 + c[GAM + 1];
         const double ni0 = p11 * i0 + p12 * i1, ni1 = p21 * i0 + p22 * i1;
         s0 = ns0;
@@ -111,7 +130,15 @@ int mavid_solve_sums(size_t n, int p, const double *Z, ptrdiff_t zr, ptrdiff_t z
     if (p < 1 || p > 8)
         return -1;
     double ss[8] = {0}, mv[8] = {0}, acc[8][8] = {{0}};
-    if (zr == 1 && xr == 1) {  /* contiguous columns: dot products, four partial sums */
+    if (Z == X && zr == 1 && xr == 1 && zc == xc) {  /* least squares: Z^T X symmetric */
+        for (int j = 0; j < p; ++j) {
+            const double *x = X + j * xc;
+            mv[j] = dot(n, x, target);
+            for (int i = 0; i <= j; ++i)
+                acc[i][j] = acc[j][i] = dot(n, X + i * xc, x);
+            ss[j] = acc[j][j];
+        }
+    } else if (zr == 1 && xr == 1) {  /* contiguous columns: dot products, four partial sums */
         for (int j = 0; j < p; ++j) {
             const double *x = X + j * xc;
             ss[j] = dot(n, x, x);

@@ -5,8 +5,17 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from scipy import fft
 
 Z95 = 1.959963984540054
+DIRECT_LAGS = 4  # lags summed by direct products before the FFT takes over
+
+
+def gram(Z: np.ndarray) -> np.ndarray:
+    """Z^T Z (p x p) of a tall n x p array. Written as a product of two distinct arrays on
+    purpose: numpy hands Z.T @ Z to BLAS syrk, which is 2-3x slower than gemm here (p <= 8,
+    one BLAS thread), copy included."""
+    return Z.T @ np.array(Z, order="F")
 
 
 def correlation_inflation(r: np.ndarray, max_lag: int = 200) -> float:
@@ -23,15 +32,17 @@ def correlation_inflation(r: np.ndarray, max_lag: int = 200) -> float:
     last = min(max_lag, n - 1)
     total = 0.0
     # White-ish residuals end the sum within a few lags: direct products are cheaper there.
-    for k in range(1, min(last, 16) + 1):
+    for k in range(1, min(last, DIRECT_LAGS) + 1):
         rho = float(r[k:] @ r[:-k]) / var
         if rho <= 0:
             return max(1.0, 1.0 + 2.0 * total)
         total += rho
-    if last <= 16:
+    if last <= DIRECT_LAGS:
         return max(1.0, 1.0 + 2.0 * total)
-    f = np.fft.rfft(r, 2 * n)
-    acf = np.fft.irfft(f * np.conj(f))[17 : last + 1] / var
+    # Zero padding to n + last samples is enough for lags up to `last` (no wrap-around).
+    size = fft.next_fast_len(n + last + 1, real=True)
+    f = fft.rfft(r, size)
+    acf = fft.irfft(f.real**2 + f.imag**2, size)[DIRECT_LAGS + 1 : last + 1] / var
     stop = np.flatnonzero(acf <= 0)
     total += float(np.sum(acf[: stop[0] if stop.size else acf.size]))
     return max(1.0, 1.0 + 2.0 * total)

@@ -206,12 +206,14 @@ def joint_srivc(probs: list[Problem], start: list[Fit], *, free_delay: bool, dma
 
 
 def with_noise_model(probs: list[Problem], jf: JointFit, *, dmax: float, max_step: float = 0.0,
-                     outer: int = 2) -> JointFit:
+                     outer: int = 2, es: list[np.ndarray] | None = None) -> JointFit:
     """RIVC when the white fit's output errors are significantly coloured (Ljung-Box), else
     `jf` unchanged. The AR noise model is re-estimated from each RIVC solution's residual a
-    few times (Young's iterative RIVC); a refinement that fails keeps the white fit."""
-    with np.errstate(all="ignore"):
-        es = residuals(probs, jf.fits)
+    few times (Young's iterative RIVC); a refinement that fails keeps the white fit.
+    es: the white fit's output errors when the caller has them (residuals(probs, jf.fits))."""
+    if es is None:
+        with np.errstate(all="ignore"):
+            es = residuals(probs, jf.fits)
     if not all(np.all(np.isfinite(e)) for e in es) or not noise.is_coloured(
             es, sum(float(p.y @ p.y) for p in probs)):
         return jf

@@ -89,7 +89,15 @@ def disabled() -> Iterator[None]:
 
 
 def _p(a: np.ndarray) -> int:
-    return a.ctypes.data
+    # A writable array's address through the buffer protocol costs a third of a.ctypes.data
+    # (dozens of calls per fit); read-only arrays take the general route.
+    try:
+        return ctypes.addressof(_CHAR.from_buffer(a))
+    except (TypeError, ValueError, BufferError):
+        return a.ctypes.data
+
+
+_CHAR = ctypes.c_char
 
 
 def _vec(a: np.ndarray) -> np.ndarray:
@@ -168,7 +176,7 @@ class SrivcStep:
                  ub: float, xsim: np.ndarray | None, free_delay: bool):
         """(th, cost, X n x p, Z n x p, r, left-out columns n x 3); th is None when the sums
         are singular. X, Z, r are fresh arrays; the left-out columns (F delta, sF delta,
-        sF u_d) a copy."""
+        sF u_d) a copy, for an at-rest step with the delay fixed only (else None)."""
         v = _vec(v)
         if v.size != self.n + 1:
             raise ValueError("the delayed input needs n + 1 samples")
@@ -187,4 +195,6 @@ class SrivcStep:
                                   base + 120 * n, base + 120 * n + 56)
         if p < 0:
             return None, float(cost[0]), None, None, None, None
-        return th[:p], float(cost[0]), Xs[:p].T, Zs[:p].T, r, self.X7[4:7].T.copy()
+        # The left-out columns serve only the at-rest, fixed-delay step's score tests.
+        W = self.X7[4:7].T.copy() if rest and not free_delay else None
+        return th[:p], float(cost[0]), Xs[:p].T, Zs[:p].T, r, W

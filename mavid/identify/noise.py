@@ -15,7 +15,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy import stats
+from scipy import special
 
 # Reject whiteness only on strong evidence: white-noise fits must not pay for the noise model.
 ALPHA = 1e-3
@@ -34,13 +34,18 @@ def ljung_box(residuals: list[np.ndarray], lags: int | None = None) -> tuple[flo
         var = float(e @ e)
         if h < 1 or var == 0:
             continue
-        f = np.fft.rfft(e, 2 * n)
-        acf = np.fft.irfft(f * np.conj(f))[1 : h + 1] / var
+        acf = autocorrelation(e, h) / var
         q += n * (n + 2) * float(np.sum(acf**2 / (n - np.arange(1, h + 1))))
         dof += h
     if dof == 0:
         return 0.0, 1.0
-    return q, float(stats.chi2.sf(q, dof))
+    return q, float(special.chdtrc(dof, q))  # chi2.sf without the distribution overhead
+
+
+def autocorrelation(e: np.ndarray, lags: int) -> np.ndarray:
+    """sum_t e[t] e[t-k] for k = 1..lags (unnormalised): direct products for the few lags a
+    whiteness test needs (cheaper than a 2n-point FFT at every n here)."""
+    return np.array([float(e[k:] @ e[:-k]) for k in range(1, lags + 1)])
 
 
 def is_coloured(residuals: list[np.ndarray], signal_power: float) -> bool:

@@ -28,10 +28,13 @@ def oe_output(prob: Problem, x: np.ndarray) -> np.ndarray:
 
 
 def build(prob: Problem, t: np.ndarray, x: np.ndarray, var: dict[str, float], method: str,
-          delay_free: bool, extra_warnings: list[str] | None = None) -> Identification:
-    """Identification for OE parameters x with variances var[T|zeta|k|delay]."""
+          delay_free: bool, extra_warnings: list[str] | None = None,
+          yhat: np.ndarray | None = None) -> Identification:
+    """Identification for OE parameters x with variances var[T|zeta|k|delay]; yhat: x's
+    model output when the caller has simulated it already."""
     T, zeta, k, b, d = (float(v) for v in x[:5])
-    yhat = oe_output(prob, x)
+    if yhat is None:
+        yhat = oe_output(prob, x)
     r = prob.y - yhat
     res = Identification(
         T=T, zeta=zeta, k=k, delay=d, bias=b,

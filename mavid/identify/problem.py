@@ -17,13 +17,13 @@ from scipy import linalg
 
 from mavid import lti2
 from mavid.identify import kernel
-from mavid.identify.covariance import correlation_inflation
+from mavid.identify.covariance import correlation_inflation, gram
 from mavid.identify.linsolve import solve_small
 from mavid.identify.svf import Prefilter
 from mavid.model import response, state_matrices
 
 
-@dataclass
+@dataclass(slots=True)
 class Fit:
     """theta = [p1, p2, k, bias, c0, c1] at `delay` [s]; rss of the filtered equation error."""
 
@@ -34,18 +34,36 @@ class Fit:
     iterations: int = 0
     cov_parts: tuple | None = field(default=None, repr=False)
     cost: float | None = None  # output error of this iterate, once known
+    output: np.ndarray | None = field(default=None, repr=False)  # its model output, if simulated
     prefilter: Prefilter | None = field(default=None, repr=False)  # stage 1's filter
     rest: bool = False  # the initial state is equilibrium, not fitted
     _inflation: float | None = field(default=None, repr=False)
     # At-rest fits: the left-out columns (F delta, sF delta, sF u_d) with X, Z, residual
     score_parts: tuple | None = field(default=None, repr=False)
-    # The solved step's system (X, Z, target, level, ub): what a multi-segment fit combines
-    system: tuple | None = field(default=None, repr=False)
+    # (X, Z, r, raw solution, level, ub) of the solved step (see `system`)
+    step_parts: tuple | None = field(default=None, repr=False)
+    # (Z^T Z, r^T r, n) when already summed (mavid.identify.srivc.step_gram): cov_parts'
+    # sums without another pass over the samples
+    cov_sums: tuple | None = field(default=None, repr=False)
+    score_gram: np.ndarray | None = field(default=None, repr=False)  # srivc.step_gram's sums
+
+    @property
+    def system(self) -> tuple | None:
+        """The solved step's system (X, Z, target, level, ub): what a multi-segment fit
+        combines (the target rebuilt on demand: single-segment fits never need it)."""
+        if self.step_parts is None:
+            return None
+        X, Z, r, raw, level, ub = self.step_parts
+        return X, Z, r + X @ raw, level, ub
 
     def covariance(self) -> np.ndarray | None:
         """SRIVC covariance of [p1, p2, k, bias, c0, c1, delay] (None before any SRIVC step)."""
-        return None if self.cov_parts is None else covariance_matrix(*self.cov_parts,
-                                                              self.inflation())
+        if self.cov_parts is None:
+            return None
+        where, k = self.cov_parts[2], self.cov_parts[3]
+        if self.cov_sums is not None:
+            return covariance_from_sums(*self.cov_sums, where, k, self.inflation())
+        return covariance_matrix(*self.cov_parts, self.inflation())
 
     def inflation(self) -> float:
         """Variance inflation of this step's coloured residual (computed once)."""
@@ -95,9 +113,23 @@ class Problem:
         self.y = y_full[start : start + n]
         self.u = u_full[start : start + n]
         self._key: Prefilter | None = None
+        self._delayed: dict[tuple[float, int], tuple[np.ndarray, float]] = {}
         self.compiled = kernel.available() if compiled is None else compiled
         self._kcols = kernel.Columns(self.y) if self.compiled else None
         self._kstep = kernel.SrivcStep(self.y) if self.compiled else None
+
+    def delayed(self, delay: float, extra: int) -> tuple[np.ndarray, float]:
+        """Prefilter.delayed_input over this window, kept per delay (stages and iterations
+        revisit the same few delays): shared, so callers must not write into it."""
+        key = (delay, extra)
+        got = self._delayed.get(key)
+        if got is None:
+            v, frac = Prefilter.delayed_input(self.u_full, self.start, self.n, delay, self.dt,
+                                              extra)
+            if len(self._delayed) >= 8:  # a free delay moves every iteration: stay small
+                self._delayed.clear()
+            got = self._delayed[key] = (v, frac)
+        return got
 
     def _ycols(self, pf: Prefilter) -> tuple[np.ndarray, np.ndarray]:
         if self._key is not pf:
@@ -113,7 +145,7 @@ class Problem:
         delay-sensitivity column. Callers may change X; it and the target stay valid only
         until the next call (the compiled path reuses its buffers)."""
         if self.compiled:
-            v, frac = pf.delayed_input(self.u_full, self.start, self.n, delay, self.dt, 1)
+            v, frac = self.delayed(delay, 1)
             return self._kcols(pf.kernel_coef(frac, self.hold), v)
         cols, target = self._ycols(pf)
         X = np.empty((self.n, 7))
@@ -132,7 +164,7 @@ class Problem:
 
     def u_before(self, delay: float) -> float:
         """The input acting just before the window at this delay (u[0] before the record)."""
-        return float(Prefilter.delayed_input(self.u_full, self.start, 1, delay, self.dt)[0][0])
+        return float(self.delayed(delay, 1)[0][0])
 
     def rest_frame(self, theta: np.ndarray, delay: float) -> tuple[float, float, np.ndarray]:
         """(u_before, the equilibrium level k u_before + bias, theta with the initial state
@@ -213,7 +245,7 @@ class Problem:
         theta, delay = fit.theta, fit.delay
         ub, level, theta = self.rest_frame(theta, delay) if rest else (0.0, 0.0, theta)
         xsim = None if exact else self.model_output(theta, delay)
-        v, frac = pf.delayed_input(self.u_full, self.start, self.n, delay, self.dt, 1)
+        v, frac = self.delayed(delay, 1)
         th, cost, X, Z, r, W = self._kstep(pf.kernel_coef(frac, self.hold), v, theta, rest,
                                            ub, xsim, free_delay)
         if th is None:
@@ -237,7 +269,7 @@ class Problem:
             new_delay = min(max(delay + max(-max_step, min(max_step, step)), -self.dt), dmax)
         out = Fit(th[:6], float(r @ r), new_delay, rest=rest)
         out.cov_parts = (Z, r, where, th[2])
-        out.system = (X, Z, r + X @ raw, level, ub)
+        out.step_parts = (X, Z, r, raw, level, ub)
         if rest and not free_delay and W is not None:
             out.score_parts = (W, X, Z, r)
         return out
@@ -257,20 +289,31 @@ def covariance_matrix(Z: np.ndarray, r: np.ndarray, where: list[int], k: float,
                 inflation: float) -> np.ndarray:
     """SRIVC covariance sigma^2 (Zhat^T Zhat)^-1 over [p1, p2, k, bias, c0, c1, delay];
     Z's columns estimate the entries `where` (the others were not free: variance 0)."""
-    n, p = Z.shape
-    s2 = float(r @ r) / max(n - p, 1) * inflation
-    scale = np.sqrt(np.einsum("ij,ij->j", Z, Z))
+    return covariance_from_sums(gram(Z), float(r @ r), Z.shape[0], where, k, inflation)
+
+
+def covariance_from_sums(G: np.ndarray, rr: float, n: int, where: list[int], k: float,
+                         inflation: float) -> np.ndarray:
+    """covariance_matrix from the sums G = Z^T Z and rr = r^T r of n samples."""
+    p = G.shape[0]
+    s2 = rr / max(n - p, 1) * inflation
+    scale = np.sqrt(np.diagonal(G))  # the column norms, from the Gram matrix itself
     scale[scale == 0] = 1.0
+    S = np.outer(scale, scale)
     try:
-        P = np.linalg.inv((Z.T @ Z) / np.outer(scale, scale)) / np.outer(scale, scale) * s2
+        P = np.linalg.inv(G / S) / S * s2
     except np.linalg.LinAlgError:
         return np.full((7, 7), math.nan)
     cov = np.zeros((7, 7))
-    cov[np.ix_(where, where)] = P
-    if 6 in where:  # delay = -eta / k at eta = 0
-        J = np.eye(7)
-        J[6, 6] = -1.0 / k if k != 0 else math.nan
-        cov = J @ cov @ J.T
+    if where == list(range(p)):
+        cov[:p, :p] = P
+    else:
+        idx = np.asarray(where)
+        cov[idx[:, None], idx] = P
+    if 6 in where:  # delay = -eta / k at eta = 0: row and column 6 scaled by -1/k
+        d = -1.0 / k if k != 0 else math.nan
+        cov[6, :] *= d
+        cov[:, 6] *= d
     return cov
 
 
@@ -303,7 +346,7 @@ def simulate_window(prob: Problem, T: float, zeta: float, k: float, delay: float
     """
     dt, n = prob.dt, prob.n
     # v[0]: the input before the window, v[1:n+1] inside it, v[n+1] the one after
-    v, frac = Prefilter.delayed_input(prob.u_full, prob.start, n, delay, dt, 2)
+    v, frac = prob.delayed(delay, 2)
     if prob.compiled:  # the same recursion as model.response, in one call
         A, B = state_matrices(T, zeta, k)
         whole = lti2.discretise(A, B, dt)

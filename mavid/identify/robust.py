@@ -20,7 +20,14 @@ from mavid.identify.covariance import Z95, tz_variances
 from mavid.identify.outcome import build
 from mavid.identify.problem import Fit, Problem, default_max_delay, oe_params
 from mavid.identify.result import Identification
-from mavid.identify.srivc import delay_start, initial_fit, output_cost, score_tests, srivc
+from mavid.identify.srivc import (
+    delay_freed,
+    delay_start,
+    initial_fit,
+    output_cost,
+    score_tests,
+    srivc,
+)
 from mavid.identify.trust import PARAMS
 
 
@@ -39,8 +46,11 @@ def _marginal(prob: Problem, g: Fit, var: dict[str, float], dmax: float) -> dict
     initial state was dropped), as the model that frees it sees them: the free model's
     variance (its covariance with T, zeta, k counted) plus the squared shift of one
     free-delay step. A dropped delay of under a sample is often real (telemetry, actuators):
-    conditional on zero, T was +7 % off with 38 % coverage; held, T covered 75 %."""
-    p, _ = prob.srivc_step(g, True, dmax, dmax, rest=g.rest)
+    conditional on zero, T was +7 % off with 38 % coverage; held, T covered 75 %.
+    An at-rest fit's own last step gives that step without refiltering (delay_freed)."""
+    p = delay_freed(g, dmax, prob.dt)
+    if p is None:
+        p, _ = prob.srivc_step(g, True, dmax, dmax, rest=g.rest)
     if p is None or not p.theta[0] > 0:
         return var
     vf = _variances(p)
@@ -132,19 +142,23 @@ def _delay_stage(prob: Problem, f: Fit, free: bool, dmax: float,
 
 
 def _noise_stage(prob: Problem, f: Fit, var: dict[str, float], dmax: float,
-                 free: bool) -> tuple[Fit, dict[str, float], str]:
+                 free: bool) -> tuple[Fit, dict[str, float], str, np.ndarray | None]:
     """RIVC with an AR noise model when the residual of f is significantly coloured (the
     initial-state model kept, the delay moved with the other parameters unless it was
-    fixed); (fit, variances, 'white' or 'AR(p)')."""
+    fixed); (fit, variances, 'white' or 'AR(p)', the fit's model output when known)."""
     if not (f.theta[0] > 0 and math.isfinite(f.delay)):
-        return f, var, "white"
+        return f, var, "white", None
+    yhat = f.output
+    if yhat is None:
+        with np.errstate(all="ignore"):
+            yhat = prob.model_output(f.theta, f.delay)
     jf = joint.with_noise_model([prob], joint.JointFit([f], free_delay=free), dmax=dmax,
-                                max_step=2 * prob.dt if free else 0.0)
+                                max_step=2 * prob.dt if free else 0.0, es=[prob.y - yhat])
     if jf.noise is None or not jf.converged:
-        return f, var, "white"
+        return f, var, "white", yhat
     v = jf.variances()
     return jf.fits[0], {**v, "delay": v["delay"] if free else var["delay"]}, \
-        noise.describe(jf.noise)
+        noise.describe(jf.noise), None
 
 
 # Real data: a poor model's misfit looks like strongly coloured noise, which the tests
@@ -227,7 +241,7 @@ def _prefer_rest(prob: Problem, f: Fit, dmax: float) -> tuple[Fit, bool]:
 
 def _result(prob: Problem, t: np.ndarray, name: str, f: Fit, var: dict[str, float],
             free: bool, dmax: float) -> Identification:
-    f, var, noise_model = _noise_stage(prob, f, var, dmax, free)
+    f, var, noise_model, yhat = _noise_stage(prob, f, var, dmax, free)
     warnings: list[str] = []
     if free and dmax > 0 and f.delay >= dmax - prob.dt:
         warnings.append(f"delay {f.delay:.3f} s is at the search limit {dmax:.3f} s")
@@ -239,7 +253,7 @@ def _result(prob: Problem, t: np.ndarray, name: str, f: Fit, var: dict[str, floa
                                   "(the response is not second-order-like or not excited)")
     T, zeta, k, b, e0, e1 = oe_params(f.theta)
     x = np.array([T, zeta, k, b, f.delay, e0, e1])
-    res = build(prob, t, x, var, "default", free, warnings)
+    res = build(prob, t, x, var, "default", free, warnings, yhat=yhat)
     res.initial_state = "rest" if f.rest else "estimated"
     res.noise_model = noise_model
     return res

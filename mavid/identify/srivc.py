@@ -18,8 +18,22 @@ import math
 
 import numpy as np
 
+from mavid.identify.covariance import gram
 from mavid.identify.problem import Fit, Problem
 from mavid.identify.svf import Prefilter, fir
+
+
+def step_gram(f: Fit) -> np.ndarray:
+    """The sums of an at-rest step's score parts: S^T S of S = [X | Z | W | r] (p + p + 3 + 1
+    columns), in one pass over the samples; kept on f. Sets f.cov_sums on the way."""
+    if f.score_gram is None:
+        W, X, Z, r = f.score_parts
+        n, p = X.shape
+        S = np.empty((n, 2 * p + 4), order="F")
+        S[:, :p], S[:, p : 2 * p], S[:, 2 * p : 2 * p + 3], S[:, -1] = X, Z, W, r
+        f.score_gram = gram(S)
+        f.cov_sums = (f.score_gram[p : 2 * p, p : 2 * p], float(f.score_gram[-1, -1]), n)
+    return f.score_gram
 
 
 def score_tests(f: Fit) -> tuple[float, float, float] | None:
@@ -31,26 +45,73 @@ def score_tests(f: Fit) -> tuple[float, float, float] | None:
         return None
     W, X, Z, r = f.score_parts
     n, p = X.shape
-    rr = float(r @ r)
+    G = step_gram(f)
+    ix, iz, iw = slice(0, p), slice(p, 2 * p), slice(2 * p, 2 * p + 3)
+    rr = float(G[-1, -1])
     inflation = f.inflation()
     # Exact data: residuals at rounding level test nothing, the smallest model fits already.
-    floor = 1e-20 * float(np.mean(X[:, 2] ** 2) + rr / n)
+    floor = 1e-20 * (float(G[2, 2]) / n + rr / n)
     out = []
     try:
         # Var(W^T r) = s2 Wp^T Wp, Wp = W - Z (X^T Z)^-1 X^T W (r = target - X theta, Z^T r = 0)
-        Wp = W - Z @ np.linalg.solve(X.T @ Z, X.T @ W)
-        g = W.T @ r
-        for cols in ([0, 1], [2]):
-            G = Wp[:, cols].T @ Wp[:, cols]
-            explained = float(g[cols] @ np.linalg.solve(G, g[cols]))
+        M = np.linalg.solve(G[ix, iz], G[ix, iw])
+        ZW = G[iz, iw]
+        WpG = G[iw, iw] - ZW.T @ M - M.T @ ZW + M.T @ G[iz, iz] @ M
+        if not np.all(np.diagonal(WpG) > 1e-8 * np.diagonal(G[iw, iw])):
+            # W almost inside Z's span: the sums cancel, take the residual columns directly
+            WpG = gram(W - Z @ M)
+        g = G[iw, -1]
+        for cols in (slice(0, 2), slice(2, 3)):
+            explained = float(g[cols] @ np.linalg.solve(WpG[cols, cols], g[cols]))
             # The noise variance of the larger model: a wrong small model's misfit is no noise.
-            s2 = max((rr - explained) / max(n - p - len(cols), 1) * inflation, floor)
+            s2 = max((rr - explained) / max(n - p - (cols.stop - cols.start), 1) * inflation,
+                     floor)
             out.append(explained / s2)
     except np.linalg.LinAlgError:
         return None
     k = f.theta[2]
-    var_delay = s2 / float(Wp[:, 2] @ Wp[:, 2]) / k**2 if k != 0 else math.nan
+    var_delay = s2 / float(WpG[2, 2]) / k**2 if k != 0 else math.nan
     return out[0], out[1], var_delay
+
+
+def delay_freed(f: Fit, dmax: float, dt: float) -> Fit | None:
+    """The step with the delay column freed, from an at-rest, no-delay SRIVC fit's own last
+    step (its instruments and prefilter): the bordered solve of [Z w]^T [X w] on the score
+    parts' sums, no refiltering. Its covariance keeps f's residual inflation (the two
+    residuals differ by one insignificant column). None without the parts or when singular."""
+    if f.score_parts is None:
+        return None
+    p = f.score_parts[1].shape[1]
+    n = f.score_parts[1].shape[0]
+    G = step_gram(f)
+    ix, iz, iw, ir = slice(0, p), slice(p, 2 * p), 2 * p + 2, 2 * p + 3  # iw: sF u_d
+    try:
+        a = np.linalg.solve(G[iz, ix], G[iz, iw])  # (Z^T X)^-1 Z^T w
+    except np.linalg.LinAlgError:
+        return None
+    ww = float(G[iw, iw])
+    den = ww - float(G[ix, iw] @ a)
+    if not (math.isfinite(den) and den != 0):
+        return None
+    eta = float(G[iw, ir]) / den
+    theta = f.theta.copy()
+    theta[:3] -= a[:3] * eta  # p1, p2, k; the initial state stays f's (not used here)
+    k = theta[2]
+    delay = f.delay
+    if k != 0:
+        delay = min(max(delay - eta / k, -dt), dmax)
+    # |r - X d - w eta|^2 with d = -a eta, from the sums
+    d = -a * eta
+    xr, xw = G[ix, ir], G[ix, iw]
+    rr = float(G[ir, ir] - 2 * (d @ xr + eta * G[iw, ir]) + d @ G[ix, ix] @ d
+               + 2 * eta * (d @ xw) + eta * eta * ww)
+    Zs = np.empty((p + 1, p + 1))
+    Zs[:p, :p], Zs[:p, p], Zs[p, :p], Zs[p, p] = G[iz, iz], G[iz, iw], G[iw, iz], ww
+    out = Fit(theta, math.nan, delay, rest=f.rest)
+    out.cov_parts = (None, None, list(range(p)) + [6], k)
+    out.cov_sums = (Zs, max(rr, 0.0), n)
+    out._inflation = f.inflation()
+    return out
 
 
 def initial_fit(prob: Problem, dmax: float, free_delay: bool, delay: float = 0.0) -> Fit | None:
@@ -148,9 +209,11 @@ def delay_scan(prob: Problem, pf: Prefilter, m_max: int) -> Fit | None:
 
 
 def output_cost(prob: Problem, fit: Fit) -> float:
-    """Sum of squared output errors of the re-simulated model (inf when it blows up)."""
+    """Sum of squared output errors of the re-simulated model (inf when it blows up); the
+    model output is kept on fit.output."""
     with np.errstate(all="ignore"):
-        e = prob.y - prob.model_output(fit.theta, fit.delay)
+        fit.output = prob.model_output(fit.theta, fit.delay)
+        e = prob.y - fit.output
         c = float(e @ e)
     return c if math.isfinite(c) else math.inf
 
@@ -192,8 +255,9 @@ def iterate(step, start, *, dt: float, floor: float, max_iter: int, tol: float, 
             out.converged = False
             return out
         nxt.iterations = it
-        change = float(np.max(np.abs(nxt.theta[:3] - cur.theta[:3])
-                              / (np.abs(cur.theta[:3]) + 1e-12)))
+        rel = [abs(a - b) / (abs(b) + 1e-12)
+               for a, b in zip(nxt.theta[:3].tolist(), cur.theta[:3].tolist(), strict=True)]
+        change = math.nan if any(map(math.isnan, rel)) else max(rel)  # NaN never converges
         dchange = abs(nxt.delay - cur.delay) / dt
         cur = nxt
         if change < tol and dchange < 1e-3:

@@ -30,8 +30,11 @@ def window(v: np.ndarray, a: int, b: int) -> np.ndarray:
     if b <= 0 or a >= v.size:  # wholly before or after the record
         return np.full(b - a, v[0] if b <= 0 else v[-1])
     head, tail = max(0, -a), max(0, b - v.size)
-    return np.concatenate([np.full(head, v[0]), v[max(a, 0) : min(b, v.size)],
-                           np.full(tail, v[-1])])
+    out = np.empty(b - a, dtype=v.dtype)
+    out[:head] = v[0]
+    out[head : b - a - tail] = v[max(a, 0) : min(b, v.size)]
+    out[b - a - tail :] = v[-1]
+    return out
 
 
 def fir(w: np.ndarray, taps: np.ndarray) -> np.ndarray:
@@ -82,7 +85,16 @@ class Prefilter:
         """The compiled kernel's coefficient vector (mavid.identify.kernel) for a fraction
         and the input's intersample behaviour."""
         c = self._coef.get((frac, hold))
-        if c is None:
+        if c is None and frac == 0.0 and hold in ("zoh", "foh"):
+            # input_vectors at a whole-step delay, written out: (0, gam, 0) held,
+            # (0, gam - ramp, ramp) interpolated (every SRIVC step builds one)
+            g0, g1 = self.gam.tolist()
+            r0, r1 = self.gam_ramp.tolist()
+            u1, u2 = ((g0, g1), (0.0, 0.0)) if hold == "zoh" else ((g0 - r0, g1 - r1), (r0, r1))
+            c = np.array([*self.phi.ravel().tolist(), g0, g1, r0, r1, *self.B.tolist(),
+                          self.d1, self.d2, 0.0, 0.0, *u1, *u2])
+            self._coef[(frac, hold)] = c
+        elif c is None:
             c = np.concatenate([self.phi.ravel(), self.gam, self.gam_ramp, self.B,
                                 [self.d1, self.d2],
                                 *lti2.input_vectors(self.A, self.B, self.dt, frac, hold,
