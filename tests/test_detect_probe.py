@@ -14,6 +14,7 @@ def test_a_drop_at_10_hz_is_found_and_its_interval_holds_the_truth(tmp_path, see
     # check (mavid.detect.refine.dispersion) keeps the interval from excluding the truth
     r = fly_and_analyse((seed, str(tmp_path)))
     assert r["hz"] == 10.0 and r["event"] == "drop"
+    assert r["eligible"]  # measurable: the detection is owed, not a lucky one
     assert r["kind"] == "payload drop"
     lo, hi = r["interval"]
     assert lo <= r["t_true"] <= hi

@@ -56,7 +56,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", action="store_true", help="one JSON object on stdout")
 
 
-def _eligible(log, chans, t_true: float) -> bool:
+def measurable(log, chans, t_true: float) -> bool:
+    """Whether a drop at t_true [s] is measurable (eligible): on some channel fitted before
+    and after the true time, |T shift| > 3x the wider of the two 95 % T intervals."""
     from mavid.drop import analyse_drop
 
     a = analyse_drop(log, chans, t_drop=t_true)
@@ -110,7 +112,7 @@ def _run_flight(job: tuple) -> dict:
         out["detector"] = {"detected": det.detected, "t": det.t, "stat": det.stat,
                            "support": det.support}
     if event == "drop":
-        out["eligible"] = _eligible(log, chans, t_event)
+        out["eligible"] = measurable(log, chans, t_event)
     path.unlink()
     Path(str(path) + ".truth.json").unlink(missing_ok=True)
     return out

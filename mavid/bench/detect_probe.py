@@ -7,8 +7,11 @@ x 0.7-1.5, actuator delay + 0-80 ms); the telemetry (ATTITUDE and RC_CHANNELS at
 50 Hz, GLOBAL_POSITION_INT at 5-25 Hz); the payload (0.2-0.6 kg); the air (calm, or light or
 moderate Dryden turbulence with a 2-9 m/s mean wind from any direction). The drop time is
 uniform over 30-75 % of the flight. Reported per flight: what the analysis said, its error
-and whether its 95 % interval holds the truth; and overall: detections, coverage, median
-|error|, false alarms on no-drop flights, pick-ups read as "change of dynamics".
+and whether its 95 % interval holds the truth, and whether the drop is measurable
+(`bench detect`'s eligibility: on some channel the pre/post T shift exceeds 3x the wider of
+their 95 % intervals, fitted at the true time); and overall: detections (of all drops and of
+the measurable ones), coverage, median |error|, false alarms on no-drop flights, pick-ups
+read as "change of dynamics".
 """
 
 from __future__ import annotations
@@ -23,6 +26,8 @@ from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
+
+from mavid.bench.detect import measurable
 
 HELP = "silent drops on varied vehicles, delays, stream rates and winds (not bench detect's)"
 INPUTS = ("steps", "chirps", "mixed")
@@ -78,8 +83,11 @@ def fly_and_analyse(job: tuple[int, str]) -> dict:
     sitl.simulate(base, seed=seed, path=path, duration=duration, keep_arrays=False,
                   pilot="none", setup=setup, drop_event_in_log=False, **over)
     log = load(path)
+    chans_of_log = extract_channels(log)
     tic = time.perf_counter()
-    a = analyse_drop(log, extract_channels(log))
+    a = analyse_drop(log, chans_of_log)
+    seconds = time.perf_counter() - tic
+    eligible = event == "drop" and measurable(log, chans_of_log, t_event)
     path.unlink()
     Path(str(path) + ".truth.json").unlink(missing_ok=True)
     interval = None if a is None or a.detection is None else list(a.detection.interval)
@@ -87,7 +95,7 @@ def fly_and_analyse(job: tuple[int, str]) -> dict:
             "inertia_x": round(s_in, 2), "extra_delay": round(extra, 3), "mass": round(mass, 2),
             "t_true": t_event if event != "none" else None,
             "kind": None if a is None else a.kind, "t": None if a is None else a.t,
-            "interval": interval, "seconds": time.perf_counter() - tic}
+            "interval": interval, "eligible": eligible, "seconds": seconds}
 
 
 def summarise(rows: list[dict]) -> dict:
@@ -97,7 +105,9 @@ def summarise(rows: list[dict]) -> dict:
     cover = [r["interval"][0] <= r["t_true"] <= r["interval"][1] for r in det if r["interval"]]
     none = [r for r in rows if r["event"] == "none"]
     pick = [r for r in rows if r["event"] == "pickup"]
-    return {"drops": len(drops), "detected": len(det),
+    elig = [r for r in drops if r["eligible"]]
+    return {"drops": len(drops), "detected": len(det), "eligible": len(elig),
+            "detected_eligible": sum(r["kind"] == "payload drop" for r in elig),
             "err_median": float(np.median(err)) if err else None,
             "err_max": float(np.max(err)) if err else None,
             "within_0.3s": int(sum(e <= 0.3 for e in err)),
@@ -116,7 +126,7 @@ def _row(r: dict) -> str:
             cover = "in" if r["interval"][0] <= r["t_true"] <= r["interval"][1] else "OUT"
     return (f"{r['seed']:5d} {r['inputs']:6s} {r['event']:6s} {r['air']:8s} {r['hz']:3.0f} "
             f"{r['inertia_x']:4.2f} {1000 * r['extra_delay']:3.0f} {r['mass']:4.2f} "
-            f"{got:18s} {err:>6s} {cover:3s}")
+            f"{got:18s} {err:>6s} {cover:3s} {'E' if r['eligible'] else ''}")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -127,7 +137,7 @@ def run(args: argparse.Namespace) -> int:
         seeds = [(args.seed + k, folder) for k in range(args.flights)]
         if not args.json:
             print(" seed input  event  air       Hz  J x +ms   kg reported"
-                  "               err s cov")
+                  "               err s cov E=measurable")
         for r in pool.map(fly_and_analyse, seeds):
             rows.append(r)
             if not args.json:
@@ -140,7 +150,8 @@ def run(args: argparse.Namespace) -> int:
         return 0
     med = "-" if s["err_median"] is None else f"{s['err_median']:.2f}"
     cov = "-" if s["coverage"] is None else f"{100 * s['coverage']:.0f} %"
-    print(f"drops {s['drops']}: detected {s['detected']}, |err| median {med} s "
+    print(f"drops {s['drops']} ({s['eligible']} measurable): detected {s['detected']} "
+          f"({s['detected_eligible']} of the measurable), |err| median {med} s "
           f"({s['within_0.3s']} within 0.3 s), interval holds the truth {cov}")
     print(f"no-drop flights {s['no_drop']}: false alarms {s['false_alarms']}; pick-ups "
           f"{s['pickups']}: read as change of dynamics {s['pickup_as_change']}")
