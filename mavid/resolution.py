@@ -33,7 +33,7 @@ the mode's expected_k. `trustworthy` stays False: the model as a whole is not kn
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from scipy import optimize, stats
@@ -43,7 +43,14 @@ from mavid.identify.evidence import VALIDATION_MARGIN
 from mavid.identify.intervals import MODEL_DOF, pooled_half
 from mavid.identify.lone import MIN_HALF
 from mavid.identify.problem import Problem, default_max_delay, simulate_window
-from mavid.identify.result import MIN_FIT_PERCENT, Identification, nrmse_fit
+from mavid.identify.result import (
+    MIN_FIT_PERCENT,
+    REASON_IMPRECISE,
+    REASON_LOW_FIT,
+    REASON_OTHER,
+    Identification,
+    nrmse_fit,
+)
 from mavid.identify.trust import TRUST_HALF_WIDTH
 
 MAX_BOUND_SAMPLES = 4.0  # T_upper beyond this many samples: not a bound on fast dynamics
@@ -285,6 +292,7 @@ class FastFit:
     fit_percent: float
     validation: list[tuple[float, float]]
     reasons: list[str]
+    codes: list[str] = field(default_factory=list)  # each reason's kind (REASON_*)
 
 
 def fast_fit(windows: list[Window], max_delay: float | None = None) -> FastFit | None:
@@ -313,6 +321,7 @@ def fast_fit(windows: list[Window], max_delay: float | None = None) -> FastFit |
     k_sd, k_dof = None, 0  # the segments' evidence on k (jackknife), none for one segment
     d_half = 0.5 * dt  # a delay is resolved to the sample at best
     reasons: list[str] = []
+    codes: list[str] = []
     val: list[tuple[float, float]] = []
     if len(probs) >= 2:
         with np.errstate(all="ignore"):
@@ -332,9 +341,11 @@ def fast_fit(windows: list[Window], max_delay: float | None = None) -> FastFit |
             reasons.append(f"{len(bad)} of {s} segments not predicted by the model fitted "
                            f"without them (fit {val[bad[0]][0]:.0f} % vs {val[bad[0]][1]:.0f} "
                            "% of the joint model)")
+            codes.append(REASON_OTHER)
     else:
         reasons.append("one excitation segment only: trust cannot be earned on data the fit "
                        "did not see")
+        codes.append(REASON_OTHER)
     # pooled as the joint estimator's (mavid.identify.intervals); the residual's colour is
     # only an inflation here, no fitted noise model: the model counts as MODEL_DOF
     half = pooled_half(model_half, k_sd, k_dof, MODEL_DOF)
@@ -344,12 +355,14 @@ def fast_fit(windows: list[Window], max_delay: float | None = None) -> FastFit |
     if not h <= TRUST_HALF_WIDTH * (abs(k) - h):
         reasons.append(f"k: 95 % interval [{lo:.3g}, {hi:.3g}] (over every T up to T_upper) "
                        f"allows an error above {TRUST_HALF_WIDTH:.0%}")
+        codes.append(REASON_IMPRECISE)
     den = sum(float(np.sum((p.y - p.y.mean()) ** 2)) for p in probs)
     fit = 100.0 * (1.0 - math.sqrt(float(rss[best[0]]) / den)) if den > 0 else math.nan
     if not fit >= MIN_FIT_PERCENT:
         reasons.append(f"fit {fit:.0f} % is below {MIN_FIT_PERCENT:.0f} %")
+        codes.append(REASON_LOW_FIT)
     return FastFit(T, zeta, t_up, k, (float(lo), float(hi)), delay,
-                   (delay - d_half, delay + d_half), fit, val, reasons)
+                   (delay - d_half, delay + d_half), fit, val, reasons, codes)
 
 
 def _k_variance(probs: list[Problem], T: float, zeta: float, delay: float, rss: float,
@@ -395,8 +408,8 @@ def bound_fast(res: Identification, windows: list[Window],
              and not w.startswith("delay ") and "intervals widened" not in w]
     res.warnings, res.reasons, res.reason_codes = notes, [], []
     res.imprecise_only = False  # the T/zeta intervals back no claim (a drop's shift)
-    for r in ff.reasons:
-        res.warn(r)
+    for r, code in zip(ff.reasons, ff.codes, strict=True):
+        res.warn(r, code=code)
     if ff.delay < -0.5 * dt:
         res.warn(f"delay {ff.delay:.3g} s is negative: the logged stick lags the response "
                  "(timestamps skewed, or the input is sampled after the step)",

@@ -10,6 +10,7 @@ from scipy import signal
 from test_segment_rules import copter_tlog
 
 from mavid.bench.resolution import fast_plant, stick_steps
+from mavid.identify.result import REASON_IMPRECISE, REASON_LOW_FIT
 from mavid.identify.segmented import identify_segments
 from mavid.resolution import MAX_BOUND_SAMPLES, bound_fast
 
@@ -60,6 +61,23 @@ def test_segments_that_disagree_on_k_earn_no_trust():
     assert "k" not in res.trusted_parameters
     if res.T_upper is not None:
         assert any("left out" in w or "k: 95 % interval" in w for w in res.reasons)
+        # each reason keeps its kind: the k interval's is imprecision, a left-out one other
+        assert len(res.reason_codes) == len(res.reasons)
+        for w, code in zip(res.reasons, res.reason_codes, strict=True):
+            if w.startswith("k: 95 % interval"):
+                assert code == REASON_IMPRECISE
+            elif w.startswith("fit "):
+                assert code == REASON_LOW_FIT
+
+
+def test_a_poor_fast_fit_names_its_low_fit_reason_as_such():
+    """A fast plant buried in noise: the fit % is below the bar, and that reason is coded
+    low_fit (what the drop report's gust rule reads), not 'other'."""
+    rng = np.random.default_rng(12)
+    res = _bounded([_fast_plant(rng, 10.0, 0.05, 30.0, noise=4.0) for _ in range(3)])
+    assert res.T_upper is not None
+    low = [c for w, c in zip(res.reasons, res.reason_codes, strict=True) if w.startswith("fit ")]
+    assert low and all(c == REASON_LOW_FIT for c in low)
 
 
 def test_analyze_10_hz_stabilize_log_trusts_roll_k_beside_angle_max(tmp_path):
