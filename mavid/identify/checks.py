@@ -39,22 +39,13 @@ def as_signals(t, u, y, name: str = "data") -> tuple[np.ndarray, np.ndarray, np.
         i = int(np.argmax(d <= 0))
         raise DataError(f"{name}: time is not strictly increasing at sample {i + 1} "
                         f"(t={t[i]:.6g} then {t[i + 1]:.6g} s)")
-    dt = _median(d)
+    dt = float(np.median(d))
     dev = np.max(np.abs(d - dt)) / dt
     if dev > UNIFORM_TOL:
         i = int(np.argmax(np.abs(d - dt)))
         raise DataError(f"{name}: time is not uniformly sampled (step {d[i]:.6g} s at sample {i} "
                         f"vs median {dt:.6g} s); resample first (mavid.channels does)")
     return t, u, y, dt
-
-
-def _median(d: np.ndarray) -> float:
-    """np.median of a 1-D array without its general-purpose overhead (one partition)."""
-    k = d.size // 2
-    if d.size % 2:
-        return float(np.partition(d, k)[k])
-    part = np.partition(d, (k - 1, k))
-    return float(np.mean(part[k - 1 : k + 1]))
 
 
 def interval_indices(t: np.ndarray, t0: float | None, t1: float | None, name: str) -> slice:

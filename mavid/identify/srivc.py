@@ -81,8 +81,7 @@ def delay_freed(f: Fit, dmax: float, dt: float) -> Fit | None:
     residuals differ by one insignificant column). None without the parts or when singular."""
     if f.score_parts is None:
         return None
-    p = f.score_parts[1].shape[1]
-    n = f.score_parts[1].shape[0]
+    n, p = f.score_parts[1].shape
     G = step_gram(f)
     ix, iz, iw, ir = slice(0, p), slice(p, 2 * p), 2 * p + 2, 2 * p + 3  # iw: sF u_d
     try:

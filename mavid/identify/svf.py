@@ -85,16 +85,7 @@ class Prefilter:
         """The compiled kernel's coefficient vector (mavid.identify.kernel) for a fraction
         and the input's intersample behaviour."""
         c = self._coef.get((frac, hold))
-        if c is None and frac == 0.0 and hold in ("zoh", "foh"):
-            # input_vectors at a whole-step delay, written out: (0, gam, 0) held,
-            # (0, gam - ramp, ramp) interpolated (every SRIVC step builds one)
-            g0, g1 = self.gam.tolist()
-            r0, r1 = self.gam_ramp.tolist()
-            u1, u2 = ((g0, g1), (0.0, 0.0)) if hold == "zoh" else ((g0 - r0, g1 - r1), (r0, r1))
-            c = np.array([*self.phi.ravel().tolist(), g0, g1, r0, r1, *self.B.tolist(),
-                          self.d1, self.d2, 0.0, 0.0, *u1, *u2])
-            self._coef[(frac, hold)] = c
-        elif c is None:
+        if c is None:
             c = np.concatenate([self.phi.ravel(), self.gam, self.gam_ramp, self.B,
                                 [self.d1, self.d2],
                                 *lti2.input_vectors(self.A, self.B, self.dt, frac, hold,
