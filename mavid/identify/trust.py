@@ -13,6 +13,12 @@ PARAMS = ("T", "zeta", "k")
 # Trust needs determined parameters: every 95 % interval within this fraction of its
 # estimate (an interval that allows a 20 % error cannot vouch for the model).
 TRUST_HALF_WIDTH = 0.15
+# ... and this one for a lone segment whose residual needed a noise model (gusts): its
+# interval rests on one segment's worth of a slow disturbance that the pilot's corrections
+# feed back into the stick (a closed-loop bias its halves share), so it vouches only with a
+# margin. Calibrated on `mavid bench wind --seed 7/11` (not the benchmark's seed 0): both
+# fits > 15 % off left trusted there were such fits (vy, +-10-12 %, zeta and k 18-19 % off).
+LONE_COLOURED_HALF_WIDTH = 0.10
 
 
 def diverged(r: Identification) -> bool:
@@ -41,17 +47,27 @@ def _dt(res: Identification) -> float:
     return float(res.t[1] - res.t[0]) if res.t is not None and res.t.size > 1 else math.nan
 
 
+def trust_half_width(res: Identification) -> float:
+    """The precision bar of res: LONE_COLOURED_HALF_WIDTH for a lone segment's fit (no
+    segment left out) with a noise model, TRUST_HALF_WIDTH otherwise."""
+    parts = res.interval_parts or {}
+    lone = parts.get("S", 1) == 0 and "model" in parts
+    return LONE_COLOURED_HALF_WIDTH if lone and res.noise_model != "white" else TRUST_HALF_WIDTH
+
+
 def precision_check(res: Identification) -> None:
-    """Untrusted when an interval allows a value more than TRUST_HALF_WIDTH (relative to
-    that value) from the estimate."""
+    """Untrusted when an interval allows a value more than the trust bar (trust_half_width,
+    relative to that value) from the estimate."""
+    bar = trust_half_width(res)
+    why = "" if bar == TRUST_HALF_WIDTH else " for one segment in coloured noise"
     for a in PARAMS:
         lo, hi = getattr(res, f"{a}_ci")
         v = getattr(res, a)
         h = (hi - lo) / 2
-        # every value in the interval within TRUST_HALF_WIDTH of the estimate, relative to
-        # itself (the truth, if it is inside): h <= w (|v| - h)
-        if not h <= TRUST_HALF_WIDTH * (abs(v) - h) and not any(
+        # every value in the interval within the bar of the estimate, relative to itself
+        # (the truth, if it is inside): h <= w (|v| - h)
+        if not h <= bar * (abs(v) - h) and not any(
                 w.startswith(f"{a}: 95 % interval") for w in res.warnings):
             res.warn(f"{a}: 95 % interval +-{h / abs(v):.0%} of the estimate allows an error "
-                     f"above {TRUST_HALF_WIDTH:.0%}: not determined well enough to trust",
+                     f"above {bar:.0%}{why}: not determined well enough to trust",
                      imprecise=True)

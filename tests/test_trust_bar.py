@@ -1,0 +1,55 @@
+"""The precision bar of trust: a lone segment in coloured noise must vouch with a margin."""
+
+from dataclasses import replace
+
+import numpy as np
+
+from mavid.identify import identify
+from mavid.identify.trust import (
+    LONE_COLOURED_HALF_WIDTH,
+    TRUST_HALF_WIDTH,
+    precision_check,
+    trust_half_width,
+)
+from mavid.model import response
+
+
+def _fit():
+    dt = 0.02
+    t = np.arange(0, 20, dt)
+    u = np.where((t % 8) < 4, 0.3, -0.2)
+    y = response(0.3, 0.6, 1.2, 0.04, 0.0, u, dt)
+    y = y + 0.002 * np.random.default_rng(0).standard_normal(t.size)
+    return identify(t, u, y)
+
+
+def _with_half(r, rel: float, noise: str, segments_left_out: int):
+    """r with every interval +-rel of its estimate, fitted with `noise`, S segments."""
+    ci = {f"{a}_ci": (getattr(r, a) * (1 - rel), getattr(r, a) * (1 + rel))
+          for a in ("T", "zeta", "k")}
+    return replace(r, **ci, noise_model=noise, warnings=[], reasons=[], reason_codes=[],
+                   trustworthy=True, imprecise_only=False,
+                   interval_parts={"model": {}, "S": segments_left_out})
+
+
+def test_the_bar_is_tighter_only_for_a_lone_segment_in_coloured_noise():
+    r = _fit()
+    assert r.trustworthy
+    rel = 0.115  # inside the general bar (13 %), outside the lone coloured one (9.1 %)
+    cases = {("AR(3)", 0): False, ("input disturbance (filter-error)", 0): False,
+             ("white", 0): True, ("AR(3)", 2): True}
+    for (noise, s), trusted in cases.items():
+        res = _with_half(r, rel, noise, s)
+        want = LONE_COLOURED_HALF_WIDTH if not trusted else TRUST_HALF_WIDTH
+        assert trust_half_width(res) == want
+        precision_check(res)
+        assert res.trustworthy is trusted, (noise, s)
+        if not trusted:
+            assert res.imprecise_only  # its intervals may still back a significant shift
+            assert any("coloured noise" in w for w in res.warnings)
+
+
+def test_a_precise_lone_fit_in_coloured_noise_stays_trusted():
+    res = _with_half(_fit(), 0.05, "AR(3)", 0)
+    precision_check(res)
+    assert res.trustworthy
