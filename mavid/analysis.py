@@ -28,6 +28,7 @@ from mavid.channels import Channel, default_channels, extract_channels, log_span
 from mavid.errors import ChannelError, MavidError
 from mavid.identify import Identification, identify
 from mavid.identify.segmented import identify_segments
+from mavid.identify.trust import distrust_white_lone_in_gusts
 from mavid.jsonsafe import json_safe
 from mavid.logs import FlightLog, load
 from mavid.resolution import bound_fast
@@ -193,6 +194,10 @@ def analyze_log(path: str | Path, *, channels: list[str] | None = None, t0: floa
     results = [identify_channel(name, chans[name], t0=t0, t1=t1, method=method, split=split,
                                 split_name=what)
                for name in names]
+    # turbulence acts on every channel: a fit anywhere in the flight that needed the
+    # input-disturbance model says so for the lone white fits everywhere else
+    sides = [] if found is None else [s for c in found.channels for s in (c.pre, c.post)]
+    distrust_white_lone_in_gusts([r.result for r in results] + sides)
     t_id = time.perf_counter() - tic - t_load - t_chan
     report = AnalysisReport(str(path), log.format, log_duration(log), log, results, method,
                             {"load": t_load, "channels": t_chan, "identify": t_id})

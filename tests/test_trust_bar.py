@@ -53,3 +53,46 @@ def test_a_precise_lone_fit_in_coloured_noise_stays_trusted():
     res = _with_half(_fit(), 0.05, "AR(3)", 0)
     precision_check(res)
     assert res.trustworthy
+
+
+def test_lone_white_fits_lose_trust_only_in_gusty_air():
+    from mavid.identify.trust import WHITE_IN_GUSTS, distrust_white_lone_in_gusts
+
+    r = _fit()
+
+    def flight():
+        return (_with_half(r, 0.02, "white", 0), _with_half(r, 0.02, "white", 2),
+                _with_half(r, 0.02, "AR(3)", 0))
+
+    def fem():
+        return _with_half(r, 0.02, "input disturbance (filter-error)", 2)
+
+    lone_white, multi_white, lone_ar = flight()
+    assert distrust_white_lone_in_gusts([lone_white, multi_white, lone_ar, "an error"]) == 0
+    assert lone_white.trustworthy  # calm air: nothing needed the disturbance model
+    # one filter-error fit among four is no turbulence (a side fit across a change can pick it)
+    assert distrust_white_lone_in_gusts([fem(), *flight()]) == 0
+    lone_white, multi_white, lone_ar = flight()
+    gusts = [fem(), fem(), fem()]
+    assert distrust_white_lone_in_gusts([*gusts, lone_white, multi_white, lone_ar]) == 1
+    assert not lone_white.trustworthy and WHITE_IN_GUSTS in lone_white.warnings
+    assert not lone_white.imprecise_only  # a possible bias, not a wide interval
+    assert multi_white.trustworthy and lone_ar.trustworthy
+    assert all(f.trustworthy for f in gusts)
+    assert distrust_white_lone_in_gusts([*gusts, lone_white]) == 0  # marked once
+
+
+def test_a_lone_white_fit_15_percent_off_in_light_gusts_is_not_trusted(tmp_path):
+    """bench wind --seed 3, light, flight 15: vy before the drop, one segment of reference
+    steps flown closed loop at 10 Hz, residual white, zeta 15 % and k 9 % off at +-2-7 %."""
+    from mavid.bench.wind import fly, plan_flight
+
+    rows = fly(plan_flight("light", 15, 3, 180.0), str(tmp_path))["rows"]
+    vy = next(r for r in rows if (r["channel"], r["side"]) == ("vy", "pre"))
+    assert vy["max_err"] > 0.15 and vy["noise_model"] == "white"
+    assert not vy["trustworthy"]
+    assert any("filter-error" in (r["noise_model"] or "") for r in rows)
+    for r in rows:
+        parts = r["interval_parts"] or {}
+        if r["noise_model"] == "white" and parts.get("S") == 0:
+            assert not r["trustworthy"], (r["channel"], r["side"])

@@ -25,6 +25,7 @@ from mavid.errors import ChannelError, MavidError
 from mavid.identify import Identification, identify
 from mavid.identify.covariance import Z95
 from mavid.identify.segmented import identify_segments
+from mavid.identify.trust import distrust_white_lone_in_gusts
 from mavid.jsonsafe import finite_or_none as _fin
 from mavid.logs.flightlog import FlightLog
 from mavid.model import inertia_ratio, payload_fraction
@@ -316,6 +317,7 @@ def analyse_drop(log: FlightLog | None, channels: dict[str, Channel | ChannelErr
                   f"{det.threshold:.0f}); the data place it between {a:.2f} and {b:.2f} s "
                   f"(95 %)")
     shifts = shifts_at(channels, excl[0], excl[1], method)
+    distrust_white_lone_in_gusts(side for c in shifts for side in (c.pre, c.post))
     kind, physics = PAYLOAD_DROP, ""
     if source == "detected":
         if not any(any(_backs(c)[:2]) for c in shifts):

@@ -5,6 +5,7 @@ interval checks after widening, and whether a single fit ran away."""
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
 
 from mavid.identify.outcome import parameter_warnings
 from mavid.identify.result import Identification
@@ -50,9 +51,8 @@ def _dt(res: Identification) -> float:
 def trust_half_width(res: Identification) -> float:
     """The precision bar of res: LONE_COLOURED_HALF_WIDTH for a lone segment's fit (no
     segment left out) with a noise model, TRUST_HALF_WIDTH otherwise."""
-    parts = res.interval_parts or {}
-    lone = parts.get("S", 1) == 0 and "model" in parts
-    return LONE_COLOURED_HALF_WIDTH if lone and res.noise_model != "white" else TRUST_HALF_WIDTH
+    coloured = res.noise_model != "white"
+    return LONE_COLOURED_HALF_WIDTH if coloured and lone(res) else TRUST_HALF_WIDTH
 
 
 def precision_check(res: Identification) -> None:
@@ -71,3 +71,41 @@ def precision_check(res: Identification) -> None:
             res.warn(f"{a}: 95 % interval +-{h / abs(v):.0%} of the estimate allows an error "
                      f"above {bar:.0%}{why}: not determined well enough to trust",
                      imprecise=True)
+
+
+WHITE_IN_GUSTS = ("one excitation segment whose residual tests white in gusty air (half the "
+                  "fits of this flight needed the input-disturbance model): its whiteness cannot "
+                  "show the gusts were modelled, since the pilot's corrections hide them in "
+                  "the estimates")
+
+
+def lone(res: Identification) -> bool:
+    """A fit that rests on one excitation segment (no segment left out to validate on)."""
+    parts = res.interval_parts or {}
+    return parts.get("S", 1) == 0 and "model" in parts
+
+
+def gusty_air(fits: Iterable[Identification | object]) -> bool:
+    """At least two, and at least half, of the flight's fits chose the filter-error model
+    (a disturbance at the plant input won the likelihood comparison: turbulence acts on
+    every channel). One alone is not enough: in calm air a side fit across a change can
+    choose it (bench detect, calm steps)."""
+    fits = [f for f in fits if isinstance(f, Identification)]
+    fem = sum("filter-error" in f.noise_model for f in fits)
+    return fem >= 2 and 2 * fem >= len(fits)
+
+
+def distrust_white_lone_in_gusts(fits: Iterable[Identification | object]) -> int:
+    """In gusty air (gusty_air), distrust every lone-segment fit whose residual tested
+    white (bench wind seeds 0/3/7/11 and doublet/random flights: 6 of 9 such trusted fits
+    missed the truth, k at half-widths of 1-2 %, one 15 % off); returns how many were
+    marked."""
+    fits = [f for f in fits if isinstance(f, Identification)]
+    if not gusty_air(fits):
+        return 0
+    n = 0
+    for f in fits:
+        if f.noise_model == "white" and lone(f) and WHITE_IN_GUSTS not in f.warnings:
+            f.warn(WHITE_IN_GUSTS)
+            n += 1
+    return n
