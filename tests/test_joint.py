@@ -215,6 +215,29 @@ def test_a_lone_segment_whose_default_fit_diverged_gets_the_output_error_fit():
         assert lo <= TRUTH[a] <= hi
 
 
+def test_a_lone_segment_whose_srivc_stopped_unconverged_reports_the_oe_fit():
+    """A lone segment whose SRIVC iterations stopped (its covariance is no interval: severe
+    gusts, doublets) gets the output-error fit when that fits at least as well."""
+    from dataclasses import replace
+
+    from mavid.identify.lone import lone_fit
+    from mavid.identify.result import REASON_UNCONVERGED
+
+    t, u, y = _flight(6, 0.02, kinds=("step",))
+    w = gusts.windows(t, u, y)[0]
+    own = identify(*w)
+    stopped = replace(own, fit_percent=-50.0, warnings=["SRIVC iterations did not converge"],
+                      reasons=["SRIVC iterations did not converge"],
+                      reason_codes=[REASON_UNCONVERGED], trustworthy=False)
+    r = lone_fit(stopped, w, "zoh", None, "roll")
+    assert r.method == "oe" and not r.trustworthy
+    assert any("did not converge on this segment" in m for m in r.warnings)
+    for a in ("T", "zeta", "k"):
+        lo, hi = getattr(r, f"{a}_ci")
+        assert lo <= TRUTH[a] <= hi
+    assert lone_fit(own, w, "zoh", None, "roll").method == "default"  # converged: its own
+
+
 def test_a_lone_segment_whose_halves_disagree_is_not_trusted():
     """One window whose second half is another vehicle (1.5 T): the halves disagree."""
     u = gusts.stick(np.random.default_rng(1), ["chirp"], TRUTH["T"])

@@ -1,6 +1,6 @@
 """A channel with one usable segment: its own fit (delay kept free, the output-error
-reference when SRIVC ran away, or the filter-error model when it wins) and the
-evidence of its two halves fitted apart (mavid.identify.segmented).
+reference when SRIVC ran away or stopped unconverged, or the filter-error model when it
+wins) and the evidence of its two halves fitted apart (mavid.identify.segmented).
 """
 
 from __future__ import annotations
@@ -23,7 +23,7 @@ from mavid.identify.evidence import (
 from mavid.identify.fem_select import choose, lone_joint
 from mavid.identify.intervals import halves_sd
 from mavid.identify.problem import default_max_delay
-from mavid.identify.result import Identification
+from mavid.identify.result import REASON_UNCONVERGED, Identification
 from mavid.identify.trust import PARAMS, diverged
 
 # A lone segment is split in two halves of at least this length [s] to earn trust.
@@ -39,14 +39,19 @@ def lone_fit(own: Identification, w: Window, hold: str, max_delay: float | None,
     (untrusted: slow, but a model with an interval where SRIVC gave none)."""
     from mavid.identify import identify
 
-    if own.method == "default" and diverged(own):
+    ran_away = diverged(own)
+    # an SRIVC step that stopped unconverged has no covariance to speak of (doublets in
+    # severe gusts: such fits covered T/zeta/k 40/60/70 %, the others 94/95/91 %)
+    stopped = REASON_UNCONVERGED in own.reason_codes
+    if own.method == "default" and (ran_away or stopped):
         try:
             with np.errstate(all="ignore"):
                 r = identify(*w, method="oe", input_hold=hold, name=name, max_delay=max_delay)
         except (MavidError, ValueError, ArithmeticError, np.linalg.LinAlgError):
             return own
-        if r.T > 0 and not diverged(r):
-            r.warn("the default estimator diverged on this segment: the output-error "
+        if r.T > 0 and not diverged(r) and (ran_away or r.fit_percent >= own.fit_percent):
+            why = "diverged" if ran_away else "did not converge"
+            r.warn(f"the default estimator {why} on this segment: the output-error "
                    "reference fit is reported")
             return r
         return own

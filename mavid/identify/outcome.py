@@ -28,10 +28,11 @@ def oe_output(prob: Problem, x: np.ndarray) -> np.ndarray:
 
 
 def build(prob: Problem, t: np.ndarray, x: np.ndarray, var: dict[str, float], method: str,
-          delay_free: bool, extra_warnings: list[str] | None = None,
+          delay_free: bool, extra_warnings: list[str | tuple[str, str]] | None = None,
           yhat: np.ndarray | None = None) -> Identification:
     """Identification for OE parameters x with variances var[T|zeta|k|delay]; yhat: x's
-    model output when the caller has simulated it already."""
+    model output when the caller has simulated it already. extra_warnings: messages, or
+    (message, reason code) pairs."""
     T, zeta, k, b, d = (float(v) for v in x[:5])
     if yhat is None:
         yhat = oe_output(prob, x)
@@ -48,7 +49,8 @@ def build(prob: Problem, t: np.ndarray, x: np.ndarray, var: dict[str, float], me
         t=t[prob.start : prob.start + prob.n], y=prob.y, y_model=yhat, u=prob.u,
     )
     for w in extra_warnings or []:
-        res.warn(w)
+        message, code = w if isinstance(w, tuple) else (w, "")
+        res.warn(message, code=code)
     quality_warnings(res)
     return res
 

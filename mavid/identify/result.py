@@ -18,6 +18,7 @@ MIN_FIT_PERCENT = 60.0
 #: Kinds of untrustworthy reasons (Identification.reason_codes).
 REASON_LOW_FIT = "low_fit"  # fit % below MIN_FIT_PERCENT
 REASON_IMPRECISE = "imprecise"  # an interval too wide for the trust bar (mavid.identify.trust)
+REASON_UNCONVERGED = "unconverged"  # the SRIVC iterations stopped before converging
 REASON_OTHER = "other"
 
 

@@ -19,7 +19,7 @@ from mavid.identify import joint, noise
 from mavid.identify.covariance import Z95, tz_variances
 from mavid.identify.outcome import build
 from mavid.identify.problem import Fit, Problem, default_max_delay, oe_params
-from mavid.identify.result import Identification
+from mavid.identify.result import REASON_UNCONVERGED, Identification
 from mavid.identify.srivc import (
     delay_freed,
     delay_start,
@@ -242,11 +242,11 @@ def _prefer_rest(prob: Problem, f: Fit, dmax: float) -> tuple[Fit, bool]:
 def _result(prob: Problem, t: np.ndarray, name: str, f: Fit, var: dict[str, float],
             free: bool, dmax: float) -> Identification:
     f, var, noise_model, yhat = _noise_stage(prob, f, var, dmax, free)
-    warnings: list[str] = []
+    warnings: list[str | tuple[str, str]] = []
     if free and dmax > 0 and f.delay >= dmax - prob.dt:
         warnings.append(f"delay {f.delay:.3f} s is at the search limit {dmax:.3f} s")
     if not f.converged:
-        warnings.append("SRIVC iterations did not converge")
+        warnings.append(("SRIVC iterations did not converge", REASON_UNCONVERGED))
     p1 = f.theta[0]
     if not p1 > 0:
         raise IdentificationError(f"{name}: T^2 estimate {p1:.3g} <= 0 - no real time constant "
