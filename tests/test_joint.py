@@ -194,48 +194,36 @@ def test_a_diverged_joint_fit_is_not_reported():
     assert sane(good, ev) and not sane(unstable, ev) and not sane(blown, ev)
 
 
-def test_a_lone_segment_whose_default_fit_diverged_gets_the_output_error_fit():
+@pytest.mark.parametrize("how", ["diverged", "did not converge"])
+def test_a_lone_segment_whose_default_fit_broke_gets_the_output_error_fit(how):
+    """A lone segment whose SRIVC fit ran away (unstable, no interval), or stopped
+    unconverged (its covariance is no interval: severe gusts, doublets), gets the
+    output-error fit (for the unconverged one when it fits at least as well)."""
     from dataclasses import replace
 
     from mavid.identify.lone import lone_fit
+    from mavid.identify.result import REASON_UNCONVERGED
     from mavid.identify.trust import diverged
 
     t, u, y = _flight(6, 0.02, kinds=("step",))
     w = gusts.windows(t, u, y)[0]
     own = identify(*w)
     assert not diverged(own)
-    ran_away = replace(own, zeta=-1.6, fit_percent=-1e50, T_ci=(np.nan, np.nan),
-                       warnings=[])
-    assert diverged(ran_away)
-    r = lone_fit(ran_away, w, "zoh", None, "roll")
+    if how == "diverged":
+        broken = replace(own, zeta=-1.6, fit_percent=-1e50, T_ci=(np.nan, np.nan),
+                         warnings=[])
+        assert diverged(broken)
+    else:
+        msg = "SRIVC iterations did not converge"
+        broken = replace(own, fit_percent=-50.0, warnings=[msg], reasons=[msg],
+                         reason_codes=[REASON_UNCONVERGED], trustworthy=False)
+        assert lone_fit(own, w, "zoh", None, "roll").method == "default"  # converged: own
+    r = lone_fit(broken, w, "zoh", None, "roll")
     assert r.method == "oe" and not r.trustworthy
-    assert any("diverged" in m for m in r.warnings)
+    assert any(f"{how} on this segment" in m for m in r.warnings)
     for a in ("T", "zeta", "k"):
         lo, hi = getattr(r, f"{a}_ci")
         assert lo <= TRUTH[a] <= hi
-
-
-def test_a_lone_segment_whose_srivc_stopped_unconverged_reports_the_oe_fit():
-    """A lone segment whose SRIVC iterations stopped (its covariance is no interval: severe
-    gusts, doublets) gets the output-error fit when that fits at least as well."""
-    from dataclasses import replace
-
-    from mavid.identify.lone import lone_fit
-    from mavid.identify.result import REASON_UNCONVERGED
-
-    t, u, y = _flight(6, 0.02, kinds=("step",))
-    w = gusts.windows(t, u, y)[0]
-    own = identify(*w)
-    stopped = replace(own, fit_percent=-50.0, warnings=["SRIVC iterations did not converge"],
-                      reasons=["SRIVC iterations did not converge"],
-                      reason_codes=[REASON_UNCONVERGED], trustworthy=False)
-    r = lone_fit(stopped, w, "zoh", None, "roll")
-    assert r.method == "oe" and not r.trustworthy
-    assert any("did not converge on this segment" in m for m in r.warnings)
-    for a in ("T", "zeta", "k"):
-        lo, hi = getattr(r, f"{a}_ci")
-        assert lo <= TRUTH[a] <= hi
-    assert lone_fit(own, w, "zoh", None, "roll").method == "default"  # converged: its own
 
 
 def test_a_lone_segment_whose_halves_disagree_is_not_trusted():
