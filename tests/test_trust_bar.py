@@ -1,16 +1,11 @@
-"""The precision bar of trust: a lone segment in coloured noise must vouch with a margin."""
+"""The precision bar of trust: an interval must keep the 15 % of a wrong fit beyond ~3 sd."""
 
 from dataclasses import replace
 
 import numpy as np
 
 from mavid.identify import identify
-from mavid.identify.trust import (
-    LONE_COLOURED_HALF_WIDTH,
-    TRUST_HALF_WIDTH,
-    precision_check,
-    trust_half_width,
-)
+from mavid.identify.trust import TRUST_HALF_WIDTH, precision_check
 from mavid.model import response
 
 
@@ -32,21 +27,26 @@ def _with_half(r, rel: float, noise: str, segments_left_out: int):
                    interval_parts={"model": {}, "S": segments_left_out})
 
 
-def test_the_bar_is_tighter_only_for_a_lone_segment_in_coloured_noise():
+def test_one_bar_for_every_fit_that_keeps_15_percent_beyond_three_sd():
     r = _fit()
     assert r.trustworthy
-    rel = 0.115  # inside the general bar (13 %), outside the lone coloured one (9.1 %)
-    cases = {("AR(3)", 0): False, ("input disturbance (filter-error)", 0): False,
-             ("white", 0): True, ("AR(3)", 2): True}
-    for (noise, s), trusted in cases.items():
-        res = _with_half(r, rel, noise, s)
-        want = LONE_COLOURED_HALF_WIDTH if not trusted else TRUST_HALF_WIDTH
-        assert trust_half_width(res) == want
-        precision_check(res)
-        assert res.trustworthy is trusted, (noise, s)
-        if not trusted:
+    # at +-11.5 % (the former bar allowed 13 %) a calibrated interval leaves a 15 % error
+    # at 2.6 sd: not trusted, whatever the noise model or the number of segments
+    for noise in ("white", "AR(3)", "input disturbance (filter-error)"):
+        for s in (0, 2, 4):
+            res = _with_half(r, 0.115, noise, s)
+            precision_check(res)
+            assert not res.trustworthy, (noise, s)
             assert res.imprecise_only  # its intervals may still back a significant shift
-            assert any("coloured noise" in w for w in res.warnings)
+            assert any("13% off it, above the 10% trust bar" in w for w in res.warnings)
+            ok = _with_half(r, 0.085, noise, s)  # 15 % at 3.5 sd
+            precision_check(ok)
+            assert ok.trustworthy, (noise, s)
+    # a calibrated interval at the bar: a fit more than 15 % off is a < 0.2 % event
+    from scipy.stats import norm
+
+    sd = TRUST_HALF_WIDTH / (1 + TRUST_HALF_WIDTH) / norm.ppf(0.975)
+    assert 2 * norm.sf(0.15 / sd) < 0.002
 
 
 def test_a_precise_lone_fit_in_coloured_noise_stays_trusted():

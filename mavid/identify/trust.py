@@ -12,14 +12,13 @@ from mavid.identify.result import Identification
 
 PARAMS = ("T", "zeta", "k")
 # Trust needs determined parameters: every 95 % interval within this fraction of its
-# estimate (an interval that allows a 20 % error cannot vouch for the model).
-TRUST_HALF_WIDTH = 0.15
-# ... and this one for a lone segment whose residual needed a noise model (gusts): its
-# interval rests on one segment's worth of a slow disturbance that the pilot's corrections
-# feed back into the stick (a closed-loop bias its halves share), so it vouches only with a
-# margin. Calibrated on `mavid bench wind --seed 7/11` (not the benchmark's seed 0): both
-# fits > 15 % off left trusted there were such fits (vy, +-10-12 %, zeta and k 18-19 % off).
-LONE_COLOURED_HALF_WIDTH = 0.10
+# estimate. A trusted fit must be within 15 % of the truth (issue 11's "wrong fit"), and an
+# interval is only calibrated (95 % coverage), so the bar keeps 15 % beyond ~3.2 sd: at
+# the former bar of 15 % (half-width up to 13 % of the estimate) a calibrated interval left
+# P(error > 15 %) up to 2.4 % per parameter, and trusted fits 15-19 % off turned up on
+# seeds no rule was chosen on (bench wind seed 13: two vx chirp fits of two segments at
+# +-10-12 %; seed 11: two lone vy fits). At 10 % (half-width <= 9.1 %) it is <= 0.12 %.
+TRUST_HALF_WIDTH = 0.10
 
 
 def diverged(r: Identification) -> bool:
@@ -48,18 +47,10 @@ def _dt(res: Identification) -> float:
     return float(res.t[1] - res.t[0]) if res.t is not None and res.t.size > 1 else math.nan
 
 
-def trust_half_width(res: Identification) -> float:
-    """The precision bar of res: LONE_COLOURED_HALF_WIDTH for a lone segment's fit (no
-    segment left out) with a noise model, TRUST_HALF_WIDTH otherwise."""
-    coloured = res.noise_model != "white"
-    return LONE_COLOURED_HALF_WIDTH if coloured and lone(res) else TRUST_HALF_WIDTH
-
-
 def precision_check(res: Identification) -> None:
-    """Untrusted when an interval allows a value more than the trust bar (trust_half_width,
-    relative to that value) from the estimate."""
-    bar = trust_half_width(res)
-    why = "" if bar == TRUST_HALF_WIDTH else " for one segment in coloured noise"
+    """Untrusted when an interval allows a value more than TRUST_HALF_WIDTH (relative to
+    that value) from the estimate."""
+    bar = TRUST_HALF_WIDTH
     for a in PARAMS:
         lo, hi = getattr(res, f"{a}_ci")
         v = getattr(res, a)
@@ -68,9 +59,10 @@ def precision_check(res: Identification) -> None:
         # (the truth, if it is inside): h <= w (|v| - h)
         if not h <= bar * (abs(v) - h) and not any(
                 w.startswith(f"{a}: 95 % interval") for w in res.warnings):
-            res.warn(f"{a}: 95 % interval +-{h / abs(v):.0%} of the estimate allows an error "
-                     f"above {bar:.0%}{why}: not determined well enough to trust",
-                     imprecise=True)
+            off = h / (abs(v) - h) if abs(v) > h else math.inf
+            res.warn(f"{a}: 95 % interval +-{h / abs(v):.0%} of the estimate allows a value "
+                     f"{off:.0%} off it, above the {bar:.0%} trust bar: not determined well "
+                     "enough to trust", imprecise=True)
 
 
 WHITE_IN_GUSTS = ("one excitation segment whose residual tests white in gusty air (half the "
