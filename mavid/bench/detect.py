@@ -11,7 +11,10 @@ event-based pre/post fits at the true time differ in T by more than 3x the wider
 the reported time; cover = reported 95 % interval containing the true time among the
 detections; wid = median width of that interval [s]; det/all = payload drops reported among
 all drop flights (of which there are that many); false = reports on the
-no-drop flights of the case. Flights are made by
+no-drop flights of the case. Beside the time error, per case, of the detections the
+placement placed: how many fell within NEAR s of the truth, how many the placement's own
+posterior expects there at its estimate, and the most any estimate could expect (the data's
+limit: issue 12 asks for a median |err| <= NEAR s, i.e. half the detections). Flights are made by
 mavid.bench.detect_flights; the pool runs `--jobs` processes (default 2).
 """
 
@@ -29,6 +32,7 @@ from pathlib import Path
 import numpy as np
 
 HELP = "silent drop detection: rate, time error, interval coverage, false alarms"
+NEAR = 0.3  # [s] the issue's median time error
 
 
 def _refdata() -> Path:
@@ -105,6 +109,10 @@ def _run_flight(job: tuple) -> dict:
         out["interval"] = list(a.detection.interval)
         out["placed_interval"] = list(a.detection.placed_interval)
         out["scan_interval"] = list(a.detection.coarse_interval)
+        pl = a.detection.placement
+        if pl is not None:
+            out["p_near"] = pl.probability_near(a.t, NEAR)
+            out["p_near_best"] = pl.best_probability(NEAR)
     elif a is None and event == "drop":  # why not: did the detector fire (then the fits' gate)?
         from mavid.drop import detect_drop
 
@@ -190,6 +198,7 @@ def summarise(rows: list[dict]) -> list[dict]:
             cover = [r["interval"][0] - 1e-6 <= r["t_true"] <= r["interval"][1] + 1e-6
                      for r in det if "interval" in r]
             width = [r["interval"][1] - r["interval"][0] for r in det if "interval" in r]
+            placed = [r for r in det if "p_near" in r]
             none = [r for r in case if r["event"] == "none"]
             pick = [r for r in case if r["event"] == "pickup"]
             out.append({
@@ -202,6 +211,10 @@ def summarise(rows: list[dict]) -> list[dict]:
                 "err_max": float(np.max(err)) if err else None,
                 "coverage": float(np.mean(cover)) if cover else None,
                 "width_median": float(np.median(width)) if width else None,
+                "placed": len(placed),
+                "placed_near": sum(abs(r["t"] - r["t_true"]) <= NEAR for r in placed),
+                "placed_near_expected": float(sum(r["p_near"] for r in placed)),
+                "placed_near_best": float(sum(r["p_near_best"] for r in placed)),
                 "no_drop_flights": len(none), "false_alarms": sum(r["reported"] for r in none),
                 "failed_flights": [f"{r['event']} seed {r['seed']}: {r['failed'][:80]}"
                                    for r in failed],
@@ -219,7 +232,7 @@ def _f(x: float | None, fmt: str) -> str:
 
 
 def table(summary: list[dict], events: list[dict], real: list[dict]) -> str:
-    lines = ["case           elig det/elig  rate det/all |err| med/max s cover wid s false/none",
+    lines = ["case           elig det/elig  rate det/all |err| med/max  cover wid s false/none",
              "-" * 79]
     for s in summary:
         case = f"{s['inputs']} {s['gusts']}"
@@ -234,9 +247,18 @@ def table(summary: list[dict], events: list[dict], real: list[dict]) -> str:
     lines.append(f"payload pick-ups: {sum(p[2] for p in pk)} flights, reported as drop "
                  f"{sum(p[0] for p in pk)}, as change of dynamics {sum(p[1] for p in pk)}")
     errs = [abs(e["t"] - e["t_true"]) for e in events if e["t"] is not None]
-    lines.append(f"event path (DO_GRIPPER logged): {len(events)} flights, "
-                 f"|t - truth| max {_f(max(errs) if errs else None, '.3f')} s "
-                 f"(limit 0.05), found {sum(e['source'] == 'event' for e in events)}")
+    lines.append(f"event path: {len(events)} logged releases, "
+                 f"{sum(e['source'] == 'event' for e in events)} found, max |t - truth| "
+                 f"{_f(max(errs) if errs else None, '.3f')} s (limit 0.05)")
+    lines.append(f"placed detections within {NEAR} s of the truth: found / expected by "
+                 "their")
+    lines.append("posterior at the estimate / most any estimate could expect (the data's "
+                 "limit)")
+    for s in summary:
+        if s["placed"]:
+            lines.append(f"  {s['inputs'] + ' ' + s['gusts']:14s} {s['placed']:3d} placed: "
+                         f"{s['placed_near']:3d} / {s['placed_near_expected']:5.1f} / "
+                         f"{s['placed_near_best']:5.1f}")
     for s in summary:
         for f in s["failed_flights"]:
             lines.append(f"FAILED {s['inputs']} {s['gusts']} {f}"[:79])

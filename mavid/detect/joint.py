@@ -66,6 +66,7 @@ class Detection:
     t_coarse: float = math.nan  # the scan's time before placement (refine.py) [s]
     coarse_interval: tuple[float, float] = (math.nan, math.nan)  # the scan's 95 % set [s]
     placed_interval: tuple[float, float] = (math.nan, math.nan)  # side fits as fitted [s]
+    placement: object | None = None  # the refine.Placement that set t (not serialised)
 
     def to_dict(self) -> dict:
         f = finite_or_none

@@ -92,6 +92,29 @@ class Placement:
     gain: float = 0.0  # scaled cost of no switch in the window (either model) minus the best
     core: tuple[float, float] = (math.nan, math.nan)  # the set with the side fits as fitted
 
+    def posterior(self) -> np.ndarray:
+        """Probability of each tau (sums to 1): the likelihood exp(-cost / 2) tempered by
+        OVERDISPERSION, the factor that calibrates the 95 % set (with it, where the true
+        time falls in this distribution is uniform on SITL flights in gusts; untempered,
+        the truth lands in its tails too often), flat prior."""
+        p = np.exp(-0.5 * (self.cost - self.cost.min()) / OVERDISPERSION)
+        return p / p.sum()
+
+    def probability_near(self, t: float, h: float) -> float:
+        """Posterior probability that the change lies within h [s] of t [s]."""
+        return float(self.posterior()[np.abs(self.taus - t) <= h + 1e-9].sum())
+
+    def best_probability(self, h: float) -> float:
+        """The largest probability_near(t, h) over t: how often, on flights like this
+        one, any estimate could fall within h [s] of the truth (a property of the data,
+        not of the estimator)."""
+        step = float(self.taus[1] - self.taus[0]) if self.taus.size > 1 else 1.0
+        k = int(round(h / step))
+        c = np.concatenate([[0.0], np.cumsum(self.posterior())])
+        i = np.arange(self.taus.size)
+        mass = c[np.minimum(i + k + 1, self.taus.size)] - c[np.maximum(i - k, 0)]
+        return float(mass.max())
+
 
 def states(model: SecondOrder, u: np.ndarray, dt: float, x0: np.ndarray,
            u_before: float) -> np.ndarray:

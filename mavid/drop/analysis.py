@@ -12,7 +12,7 @@ zeta rise.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -286,6 +286,7 @@ def detect_drop(channels: dict[str, Channel | ChannelError],
         if place is not None and place.gain >= OE_LEVEL:
             det.t_coarse, det.coarse_interval = det.t, det.interval
             det.placed_interval = place.core
+            det.placement = replace(place, fits={})  # its posterior, not the side fits
             det.t, det.interval = place.t, (place.lo, place.hi)
     return det
 
