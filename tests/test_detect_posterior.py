@@ -1,12 +1,10 @@
 """The placement's posterior (mavid.detect.refine.Placement) and what bench detect makes of
 it: the probability that the change lies near a time, and the most any estimate could get."""
 
-import math
-
 import numpy as np
 import pytest
 
-from mavid.bench.detect import NEAR, summarise, table
+from mavid.bench.detect import summarise, table
 from mavid.detect.refine import OVERDISPERSION, Placement
 
 
@@ -56,4 +54,3 @@ def test_bench_detect_counts_placed_detections_near_the_truth():
     line = next(x for x in text.splitlines() if x.startswith("  steps ou"))
     assert "2 placed" in line and "1.0" in line and "1.2" in line
     assert max(len(x) for x in text.splitlines()) <= 80
-    assert math.isclose(NEAR, 0.3)

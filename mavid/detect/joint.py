@@ -23,11 +23,15 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from mavid.detect.scan import ChangeProfile
 from mavid.jsonsafe import finite_or_none
+
+if TYPE_CHECKING:  # refine imports this module
+    from mavid.detect.refine import Placement
 
 #: Joint LR above which a change is declared (checked on no-drop SITL flights in calm air, OU
 #: gusts and the SITL's moderate Dryden wind, steps, chirps and mixed inputs: the whitened
@@ -66,7 +70,7 @@ class Detection:
     t_coarse: float = math.nan  # the scan's time before placement (refine.py) [s]
     coarse_interval: tuple[float, float] = (math.nan, math.nan)  # the scan's 95 % set [s]
     placed_interval: tuple[float, float] = (math.nan, math.nan)  # side fits as fitted [s]
-    placement: object | None = None  # the refine.Placement that set t (not serialised)
+    placement: Placement | None = None  # the placement that set t (not serialised)
 
     def to_dict(self) -> dict:
         f = finite_or_none

@@ -16,8 +16,8 @@ PARAMS = ("T", "zeta", "k")
 # interval is only calibrated (95 % coverage), so the bar keeps 15 % beyond ~3.2 sd: at
 # the former bar of 15 % (half-width up to 13 % of the estimate) a calibrated interval left
 # P(error > 15 %) up to 2.4 % per parameter, and trusted fits 15-19 % off turned up on
-# seeds no rule was chosen on (bench wind seed 13: two vx chirp fits of two segments at
-# +-10-12 %; seed 11: two lone vy fits). At 10 % (half-width <= 9.1 %) it is <= 0.12 %.
+# bench wind seeds (13: two vx chirp fits of two segments; 17: a lone altitude chirp fit;
+# 11: two lone vy fits; all at +-10-12 %). At 10 % (half-width <= 9.1 %) it is <= 0.12 %.
 TRUST_HALF_WIDTH = 0.10
 
 
