@@ -47,3 +47,10 @@ def seed(value: int, flag: str = "--seed") -> int:
     if value < 0:
         raise MavidError(f"{flag} {value}: must be an integer >= 0 (e.g. {flag} 0)")
     return value
+
+
+def count(value: int, flag: str, least: int = 1) -> int:
+    """A count of things to run (flights, trials, jobs): an integer >= least."""
+    if value < least:
+        raise MavidError(f"{flag} {value}: must be an integer >= {least} (e.g. {flag} {least})")
+    return value

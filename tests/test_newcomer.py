@@ -4,6 +4,7 @@ in a real browser."""
 
 from __future__ import annotations
 
+import argparse
 import ast
 import json
 import re
@@ -18,7 +19,7 @@ import numpy as np
 import pytest
 from rich.console import Console
 
-from mavid.cli import main
+from mavid.cli import build_parser, main
 from mavid.trials import write_trial
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -92,6 +93,28 @@ def test_every_import_is_declared(folder, extras):
     assert not missing, f"imported in {folder}/ but not declared: {sorted(missing)}"
 
 
+def _parsers(parser: argparse.ArgumentParser, path: tuple[str, ...] = ()):
+    """Every (command path, parser) under parser, parser itself first."""
+    yield path, parser
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for name, sub in action.choices.items():
+                yield from _parsers(sub, (*path, name))
+
+
+def test_every_help_page_renders():
+    """`mavid … --help` at every level prints its page (a literal % in a command's HELP once
+    crashed `mavid bench --help` with a traceback)."""
+    pages = list(_parsers(build_parser()))
+    assert {("bench",), ("bench", "frequency"), ("analyze",)} <= {p for p, _ in pages}
+    for path, parser in pages:
+        text = parser.format_help()
+        assert text.startswith("usage: mavid"), path
+        with pytest.raises(SystemExit) as exit_info:
+            main([*path, "--help"])
+        assert exit_info.value.code == 0, path
+
+
 def test_serial_link_is_a_one_line_error(capsys):
     """pyserial is declared: a serial device that is not there is a clear error."""
     one_line_error(capsys, ["live", "/dev/mavid-no-such-tty", "--duration", "1"],
@@ -142,9 +165,20 @@ def test_batch_scheduler_nonsense(capsys, batch_dir):
                             str(batch_dir / "o.jsonl")], "--scheduler nonsense", "tcp://")
 
 
-@pytest.mark.parametrize("argv", [["demo"], ["sim"], ["bench", "table2"]])
+@pytest.mark.parametrize("argv", [["demo"], ["sim"], ["bench", "table2"], ["bench", "wind"],
+                                  ["bench", "detect"], ["bench", "detect_probe"],
+                                  ["bench", "gusts"]])
 def test_negative_seed(capsys, argv, tmp_path):
     one_line_error(capsys, [*argv, "--seed", "-1"], "--seed -1", ">= 0")
+
+
+@pytest.mark.parametrize("argv", [["bench", "detect", "--flights", "0"],
+                                  ["bench", "detect", "--jobs", "0"],
+                                  ["bench", "detect_probe", "--flights", "0"],
+                                  ["bench", "gusts", "--flights", "0"]])
+def test_nothing_to_run_is_an_error(capsys, argv):
+    """`--flights 0` once ran bench detect's 99 no-drop flights anyway."""
+    one_line_error(capsys, argv, f"{argv[-2]} 0", ">= 1")
 
 
 @pytest.fixture

@@ -271,6 +271,11 @@ def table(summary: list[dict], events: list[dict], real: list[dict]) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
+    from mavid.cli_checks import count, seed
+
+    count(args.flights, "--flights")
+    count(args.jobs, "--jobs")
+    seed(args.seed)
     tic = time.perf_counter()
     real_paths = sorted(str(p) for p in Path(args.refdata).glob("*")
                         if p.suffix.lower() in LOG_SUFFIXES) if Path(args.refdata).is_dir() else []

@@ -130,6 +130,11 @@ def _row(r: dict) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
+    from mavid.cli_checks import count, seed
+
+    count(args.flights, "--flights")
+    count(args.jobs, "--jobs")
+    seed(args.seed)
     tic = time.perf_counter()
     rows = []
     with tempfile.TemporaryDirectory(prefix="mavid-probe-") as folder, \

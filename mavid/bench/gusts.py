@@ -144,6 +144,10 @@ def summary(rows: list[dict], key: str) -> dict:
 
 
 def run(args: argparse.Namespace) -> int:
+    from mavid.cli_checks import count, seed
+
+    count(args.flights, "--flights")
+    seed(args.seed)
     levels = [s.strip() for s in args.levels.split(",") if s.strip()]
     bad = [lv for lv in levels if lv not in LEVELS]
     if bad:

@@ -320,6 +320,9 @@ def run(args: argparse.Namespace) -> int:
                          f"from {', '.join(LEVELS)}")
     if args.flights < 1:
         raise MavidError("--flights must be >= 1")
+    from mavid.cli_checks import seed
+
+    seed(args.seed)
     if args.duration < 30:
         raise MavidError("--duration must be >= 30 s (the pilot needs room for manoeuvres)")
     plans = [plan_flight(level, i, args.seed, args.duration) for level in levels
