@@ -1,15 +1,16 @@
 """Rich consoles and tables that stay legible on a narrow terminal.
 
-`console()` is wide when output goes to a file or a pipe. `FitTable` is a renderable that lays
-itself out for the width it is printed at: every column at its natural width when that fits;
-otherwise a compact borderless layout with headers wrapped at spaces, and, if still too wide,
-the lowest-priority columns left out (named under the table) instead of squeezing every cell
-to an ellipsis.
+`console()` is wide when output goes to a file or a pipe (unless COLUMNS says how wide).
+`FitTable` is a renderable that lays itself out for the width it is printed at: every column
+at its natural width when that fits; otherwise a compact borderless layout with headers
+wrapped at spaces, and, if still too wide, the lowest-priority columns left out (named under
+the table) instead of squeezing every cell to an ellipsis.
 """
 
 from __future__ import annotations
 
 import math
+import os
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -25,9 +26,10 @@ PIPE_WIDTH = 160
 
 
 def console(stderr: bool = False) -> Console:
-    """A console for tables and reports: terminal width on a terminal, 160 columns otherwise."""
+    """A console for tables and reports: terminal width on a terminal, else COLUMNS when it
+    is set (`COLUMNS=80 mavid analyze f.bin | less`), else 160 columns."""
     c = Console(stderr=stderr, highlight=False)
-    if not c.is_terminal:
+    if not c.is_terminal and not os.environ.get("COLUMNS", "").strip().isdigit():
         c = Console(stderr=stderr, width=PIPE_WIDTH, highlight=False)
     return c
 
@@ -52,6 +54,8 @@ def num(x: float | None, digits: int = 3) -> str:
     """x to `digits` significant digits keeping trailing zeros ("1.00", "0.203", "12.5")."""
     if x is None:
         return "-"
+    if x != 0 and abs(x) < 1e-12:  # a parameter at its bound, off by rounding only
+        x = 0.0
     if not math.isfinite(x) or abs(x) > LIMIT:
         return num_text(x)  # "> 1e+06": an absurd magnitude says only "enormous"
     s = format(x, f"#.{digits}g")

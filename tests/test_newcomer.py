@@ -246,6 +246,20 @@ def demo_report():
     return analyze_log(DEMO_TLOG)
 
 
+def test_piped_output_honours_columns(capsys, monkeypatch):
+    """`COLUMNS=80 mavid analyze log | less` lays the report out for 80 columns; without
+    COLUMNS a pipe gets the wide layout."""
+    widths = {}
+    for columns in ("80", None):
+        if columns is None:
+            monkeypatch.delenv("COLUMNS", raising=False)
+        else:
+            monkeypatch.setenv("COLUMNS", columns)
+        assert main(["analyze", str(DEMO_TLOG)]) == 0
+        widths[columns] = max(len(ln.rstrip()) for ln in capsys.readouterr().out.splitlines())
+    assert widths["80"] <= 80 < widths[None]
+
+
 @pytest.mark.parametrize("width", [80, 100])
 def test_analysis_table_legible_at(width, demo_report):
     from mavid.analysis_table import fit_table
@@ -292,3 +306,11 @@ def test_html_report_in_chromium(demo_report, tmp_path):
     for c in demo_report.sections["drop"]["channels"]:
         assert f"<td>{c['name']}</td>" in drop.group(1)
     assert dom.count("<img") >= 2  # channel figure and drop figure
+
+
+def test_a_parameter_at_its_bound_reads_zero():
+    """A real log's climb_rate fit put zeta at its bound: the table said 7.90e-45."""
+    from mavid.console import num
+
+    assert num(7.9e-45) == num(-3e-20) == num(0.0) == "0.00"
+    assert num(1.5e-6) == "1.50e-06"
