@@ -13,7 +13,8 @@ from test_detect import flight
 from mavid.bench.detect_flights import FlightSpec, fly
 from mavid.channels import extract_channels
 from mavid.detect import CHANNEL_LEVEL, change_profile
-from mavid.detect.refine import _mixed
+from mavid.detect.refine import ChannelData, _mixed, noise_filter
+from mavid.detect.scan import AR_ORDER, ar_order
 from mavid.drop import PAYLOAD_DROP, analyse_drop
 from mavid.logs import load
 
@@ -45,6 +46,23 @@ def test_whitened_iv_scan_is_quiet_without_a_change(seed):
     p = change_profile(t, u, y, bandwidth=4.0, delay=0.06)
     # sup over ~5000 split times of an about chi-square(4) process; a change gives > 35
     assert p.peak[1] < 25.0, p.peak
+
+
+@pytest.mark.parametrize("dt", [0.02, 0.04, 0.1])
+def test_placement_whitens_gusts_at_every_log_rate(dt):
+    """The placement's noise model spans seconds, not 30 samples: at 10 Hz those were 3 s,
+    more than its 20 s noise span could fit, so 10 Hz gusts went unwhitened (the drop-time
+    median of bench detect's gusty flights logged at 10 Hz was 0.8-2.1 s with it, 0.3-0.4 s
+    without)."""
+    from test_detect import PRE
+
+    assert ar_order(0.02) == ar_order(0.04) == AR_ORDER  # 50 and 25 Hz as before
+    t, u, y = flight(5, None, duration=60.0, dt=dt, gust=(0.05, 1.0))
+    w = np.ones(t.size, bool)
+    d = ChannelData("roll", t, u, y, w, w, PRE.T, PRE.delay)
+    ar, s2 = noise_filter(d, PRE, 50.0)
+    assert ar is not None and 1 < ar.size <= ar_order(dt) + 1
+    assert 0 < s2 < np.var(y - PRE.simulate(u, dt))
 
 
 def test_mixed_samples_after_a_switch_are_exact():

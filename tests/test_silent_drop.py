@@ -20,6 +20,23 @@ def test_silent_drop_is_detected_within_one_second(tmp_path, seed):
     assert roll["significant"] and roll["shift"]["T"] < 0 < roll["shift"]["zeta"]
 
 
+def test_silent_drop_in_a_10_hz_log_is_placed(tmp_path):
+    """Logged at 10 Hz (a common tlog rate) the channel that places the drop has 9 s of
+    manoeuvres on one side: a side fit needs seconds of excitation, not 100 samples (with
+    that count the drop was placed 5 s early inside a 37 s interval)."""
+    sc = sitl.resolve("silent-drop")
+    sc = sc.with_(streams={**sc.streams, **dict.fromkeys(
+        ("ATTITUDE", "RC_CHANNELS", "GLOBAL_POSITION_INT", "LOCAL_POSITION_NED"), 10.0)})
+    path = tmp_path / "silent10.tlog"
+    truth = sitl.record(sc, seed=204, path=path)
+    d = analyze_log(path).sections["drop"]
+    assert d is not None and d["source"] == "detected"
+    t0 = truth["drop"]["time"]
+    lo, hi = d["detection"]["interval"]
+    assert lo <= t0 <= hi and hi - lo < 2.0
+    assert abs(d["t"] - t0) < 0.5
+
+
 @pytest.mark.parametrize("seed", [1, 2])
 def test_no_false_alarm_without_a_drop(tmp_path, seed):
     path = tmp_path / "nodrop.tlog"

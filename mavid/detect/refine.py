@@ -42,6 +42,12 @@ from mavid.model import SecondOrder, state_matrices
 MIN_REFINE_FIT = 40.0
 MAX_REL_T_CI = 0.3
 SIDE = 120.0  # [s] of data each side of the window that the side fits use
+#: Least excitation [s] (counted samples) of a side fit, and never fewer samples than this:
+#: a duration, not a sample count (100 samples were 2 s at 50 Hz but 10 s of a 10 Hz log,
+#: where the channel that placed the drop at 50 Hz then had no side fit and the drop was
+#: placed 5 s early within a 37 s interval).
+MIN_SIDE_SECONDS = 2.0
+MIN_SIDE_SAMPLES = 20
 LEAD = 3.0  # [s] simulated before the window (initial-state transient)
 MAX_LAG = 2.0  # [s] of residual correlation in the long-run factor
 NOISE_SPAN = 20.0  # [s] of the old model's output error that its noise model is fitted to
@@ -218,22 +224,23 @@ def noise_filter(d: ChannelData, pre: SecondOrder, lo: float
     """(D(q), whitened variance) of the pre model's output error over the NOISE_SPAN s before
     lo [s] (the old model on the old data), or (None, nan) when too little of it counts or
     it is white: the AR model (mavid.identify.noise.fit_ar) that whitens the gusts."""
-    from mavid.detect.scan import AR_ORDER, runs
+    from mavid.detect.scan import ar_order, runs
     from mavid.identify.noise import fit_ar, whiten
 
     i0 = int(np.searchsorted(d.t, lo - NOISE_SPAN - LEAD))
     i1 = int(np.searchsorted(d.t, lo - 0.5))
-    if i0 < 1 or i1 - i0 < 10 * AR_ORDER:
-        return None, math.nan
     dt = float(d.t[1] - d.t[0])
+    order = ar_order(dt)
+    if i0 < 1 or i1 - i0 < 10 * order:
+        return None, math.nan
     x0 = np.array([d.y[i0] - pre.bias, (d.y[i0 + 1] - d.y[i0 - 1]) / (2 * dt)])
     r = d.y[i0:i1] - (states(pre, d.u[i0:i1], dt, x0, float(d.u[i0 - 1]))[:, 0] + pre.bias)
     mm = d.valid[i0:i1].copy()  # still stick or not: the gusts are there all the time
     mm[: int(LEAD / dt)] = False
-    segs = [r[a:b] for a, b in runs(mm, 4 * AR_ORDER + 2)]
-    if sum(g.size for g in segs) < 10 * AR_ORDER:
+    segs = [r[a:b] for a, b in runs(mm, 4 * order + 2)]
+    if sum(g.size for g in segs) < 10 * order:
         return None, math.nan
-    ar = fit_ar(segs, AR_ORDER)
+    ar = fit_ar(segs, order)
     if ar.size <= 1:
         return None, math.nan
     white = np.concatenate([whiten(ar, g - np.mean(g))[0] for g in segs])
@@ -248,12 +255,13 @@ def _side_fits(d: ChannelData, lo_w: float, hi_w: float) -> list | None:
 
     fits = []
     pk = d.t_peak
+    least = max(MIN_SIDE_SAMPLES, int(round(MIN_SIDE_SECONDS / float(d.t[1] - d.t[0]))))
     for side, near in (((d.t < lo_w - 0.5) & (d.t > lo_w - SIDE), d.t < pk - 2.0),
                        ((d.t > hi_w + 0.5) & (d.t < hi_w + SIDE), d.t > pk + 2.0)):
         idx = np.flatnonzero(side & d.weights.astype(bool))
-        if idx.size < 100 and math.isfinite(pk):
+        if idx.size < least and math.isfinite(pk):
             idx = np.flatnonzero(near & d.weights.astype(bool) & (np.abs(d.t - pk) < SIDE))
-        if idx.size < 100:
+        if idx.size < least:
             return None
         sl = slice(idx[0], idx[-1] + 1)
         if not d.valid[sl].all():

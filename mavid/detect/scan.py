@@ -52,8 +52,16 @@ from mavid.segments import rolling_std
 MIN_SIDE = 6.0
 #: Longest residual correlation [s] the long-run variance accounts for.
 MAX_LAG = 2.0
-#: Highest order of the whitening AR model (BIC chooses; 0.6 s at 50 Hz).
+#: Highest order of the whitening AR model (BIC chooses; 0.6 s at 50 Hz) and, at low
+#: rates, the longest span [s] of its lags: 30 lags are 3 s at 10 Hz, which needed more
+#: data than the placement's noise span holds, so 10 Hz logs went unwhitened there.
 AR_ORDER = 30
+AR_SPAN = 1.2
+
+
+def ar_order(dt: float) -> int:
+    """Highest AR order for samples dt [s] apart (AR_ORDER from 25 Hz up)."""
+    return max(2, min(AR_ORDER, int(round(AR_SPAN / dt))))
 
 
 @dataclass
@@ -241,8 +249,9 @@ def change_profile(t: np.ndarray, u: np.ndarray, y: np.ndarray, *, bandwidth: fl
     # the noise model from every valid sample (the gusts do not wait for the stick)
     ok = np.ones(n, bool) if valid is None else np.asarray(valid, bool).copy()
     ok[: int(math.ceil(6.0 / (bandwidth * dt)))] = False
-    segs = [e[a:b] for a, b in runs(ok, 4 * AR_ORDER + 2)]
-    d = fit_ar(segs, AR_ORDER) if segs else np.ones(1)
+    order = ar_order(dt)
+    segs = [e[a:b] for a, b in runs(ok, 4 * order + 2)]
+    d = fit_ar(segs, order) if segs else np.ones(1)
     p = d.size - 1
     if p:
         phi, z, zi = whiten(d, phi, z, zi)
