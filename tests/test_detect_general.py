@@ -65,3 +65,18 @@ def test_unexcited_channel_contributes_nothing():
     alone, both = detect_change([a], min_channels=1), detect_change([a, b], min_channels=1)
     assert both.t == pytest.approx(alone.t, abs=0.02)
     assert both.interval == pytest.approx(alone.interval, abs=0.02)
+
+
+def test_bench_flights_logged_at_10_hz(tmp_path):
+    """`mavid bench detect --rate 10`: every channel of the flight is sampled at 10 Hz and a
+    gusty drop is still placed inside its interval (the whitening at 10 Hz, see refine)."""
+    spec = FlightSpec("steps", "ou", "drop", 51.3, 90.0, 4, rate=10.0)
+    path = tmp_path / "f10.tlog"
+    truth = fly(spec, path)
+    chans = extract_channels(load(path))
+    rates = {n: round(1.0 / c.dt) for n, c in chans.items() if hasattr(c, "dt")}
+    assert rates and set(rates.values()) == {10}, rates
+    a = analyse_drop(load(path), chans)
+    assert a is not None and a.detection is not None
+    lo, hi = a.detection.interval
+    assert lo <= truth["event"]["time"] <= hi

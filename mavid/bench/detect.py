@@ -15,7 +15,8 @@ no-drop flights of the case. Beside the time error, per case, of the detections 
 placement placed: how many fell within NEAR s of the truth, how many the placement's own
 posterior expects there at its estimate, and the most any estimate could expect (the data's
 limit: issue 12 asks for a median |err| <= NEAR s, i.e. half the detections). Flights are made by
-mavid.bench.detect_flights; the pool runs `--jobs` processes (default 2).
+mavid.bench.detect_flights; the pool runs `--jobs` processes (default 2). `--rate 10` logs
+every flight's attitude, stick and position at 10 Hz (a common telemetry rate) instead.
 """
 
 from __future__ import annotations
@@ -53,6 +54,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("-j", "--jobs", type=int, default=2, help="worker processes (default 2)")
     parser.add_argument("--duration", type=float, default=120.0, help="flight length [s]")
     parser.add_argument("--seed", type=int, default=0, help="first seed")
+    parser.add_argument("--rate", type=float, default=0.0,
+                        help="log rate [Hz] of attitude, stick and position (default: the "
+                             "SITL's 50 Hz attitude and stick, 25 Hz position)")
     parser.add_argument("--refdata", default=str(REFDATA), help="folder of real logs")
     parser.add_argument("--air", default="calm,ou,dryden",
                         help="comma-separated air cases: calm, ou (first-order gusts), dryden "
@@ -81,7 +85,7 @@ def run_flight(job: tuple) -> dict:
     try:
         return _run_flight(job)
     except Exception as exc:  # noqa: BLE001 - one broken flight must not end the run
-        inputs, gusts, event, _, _, seed, _ = job
+        inputs, gusts, event, _, _, seed, *_ = job
         return {"inputs": inputs, "gusts": gusts if isinstance(gusts, str) else
                 ("ou" if gusts else "calm"), "event": event, "seed": seed,
                 "failed": f"{type(exc).__name__}: {exc}"}
@@ -93,8 +97,8 @@ def _run_flight(job: tuple) -> dict:
     from mavid.drop import analyse_drop
     from mavid.logs import load
 
-    inputs, gusts, event, t_event, duration, seed, folder = job
-    spec = FlightSpec(inputs, gusts, event, t_event, duration, seed)
+    inputs, gusts, event, t_event, duration, seed, folder, rate = job
+    spec = FlightSpec(inputs, gusts, event, t_event, duration, seed, rate)
     path = Path(folder) / f"{inputs}-{spec.air}-{event}-{seed}.tlog"
     truth = fly(spec, path)
     log = load(path)
@@ -160,7 +164,9 @@ def run_real(path: str) -> dict:
 
 
 def jobs(n: int, duration: float, seed0: int, folder: str,
-         airs: tuple[str, ...] = ("calm", "ou", "dryden")) -> list[tuple]:
+         airs: tuple[str, ...] = ("calm", "ou", "dryden"), rate: float = 0.0) -> list[tuple]:
+    """The flights: n drops per input type and air, max(10, n/3) no-drop flights and a
+    pick-up; rate [Hz] of the logged messages (0: the scenario's, see FlightSpec)."""
     from mavid.bench.detect_flights import INPUTS
 
     out = []
@@ -170,12 +176,13 @@ def jobs(n: int, duration: float, seed0: int, folder: str,
             for k in range(n):
                 rng = np.random.default_rng([seed0 + k, 7])
                 t_ev = float(rng.uniform(0.3 * duration, 0.75 * duration))
-                out.append((inputs, gusts, "drop", t_ev, duration, seed0 + k, folder))
+                out.append((inputs, gusts, "drop", t_ev, duration, seed0 + k, folder, rate))
             for k in range(n_none):
-                out.append((inputs, gusts, "none", 0.0, duration, seed0 + 500 + k, folder))
+                out.append((inputs, gusts, "none", 0.0, duration, seed0 + 500 + k, folder,
+                            rate))
             rng = np.random.default_rng([seed0, 9])
             out.append((inputs, gusts, "pickup", float(rng.uniform(0.4, 0.6) * duration),
-                        duration, seed0 + 900, folder))
+                        duration, seed0 + 900, folder, rate))
     return out
 
 
@@ -274,8 +281,13 @@ def run(args: argparse.Namespace) -> int:
     from mavid.cli_checks import count, seed
 
     count(args.flights, "--flights")
+    from mavid.errors import MavidError
+
     count(args.jobs, "--jobs")
     seed(args.seed)
+    if args.rate and not 1.0 <= args.rate <= 200.0:
+        raise MavidError(f"--rate {args.rate:g}: must be 1-200 Hz (the SITL steps at 200 Hz) "
+                         "or 0 for the scenario's rates")
     tic = time.perf_counter()
     real_paths = sorted(str(p) for p in Path(args.refdata).glob("*")
                         if p.suffix.lower() in LOG_SUFFIXES) if Path(args.refdata).is_dir() else []
@@ -287,7 +299,7 @@ def run(args: argparse.Namespace) -> int:
             print(f"mavid bench detect: error: --air: unknown {', '.join(bad) or '(none)'} "
                   f"(choose from {', '.join(AIRS)})", file=sys.stderr)
             return 2
-        todo = jobs(args.flights, args.duration, args.seed, folder, airs)
+        todo = jobs(args.flights, args.duration, args.seed, folder, airs, args.rate)
         ev_jobs = [(args.seed + k, float(np.random.default_rng([k, 3]).uniform(60, 120)), folder)
                    for k in range(5)]
         rows, events, real = [], [], []
@@ -301,10 +313,12 @@ def run(args: argparse.Namespace) -> int:
             real = list(pool.map(run_real, real_paths))
     summary = summarise(rows)
     if args.json:
-        print(json.dumps({"summary": summary, "events": events, "real_logs": real,
+        print(json.dumps({"rate_hz": args.rate or None, "summary": summary, "events": events,
+                          "real_logs": real,
                           "flights": rows, "seconds": time.perf_counter() - tic}))
     else:
-        print(f"mavid bench detect --flights {args.flights} ({args.duration:.0f} s flights, "
-              f"{time.perf_counter() - tic:.0f} s)")
+        rate = f", logged at {args.rate:g} Hz" if args.rate else ""
+        print(f"mavid bench detect --flights {args.flights} ({args.duration:.0f} s flights"
+              f"{rate}, {time.perf_counter() - tic:.0f} s)")
         print(table(summary, events, real))
     return 0

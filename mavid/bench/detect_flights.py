@@ -35,6 +35,8 @@ AIRS = ("calm", "ou", "dryden", "dryden-light", "dryden-severe")
 TURBULENCE = {"dryden": "moderate", "dryden-light": "light", "dryden-severe": "severe"}
 AXES = ("roll", "pitch", "throttle")
 RATE = 50.0  # Hz of the scripted stick rows
+#: The messages whose rate FlightSpec.rate sets (the channels' stick and responses).
+LOGGED = ("ATTITUDE", "RC_CHANNELS", "GLOBAL_POSITION_INT", "LOCAL_POSITION_NED")
 GUST_STD = 0.05  # stick units
 GUST_TAU = 1.0  # s
 
@@ -43,7 +45,8 @@ GUST_TAU = 1.0  # s
 class FlightSpec:
     """One benchmark flight: inputs (INPUTS), gusts (AIRS; False/True mean calm/ou), event
     'drop', 'pickup' or 'none' at t_event [s], duration [s], seed (programme, disturbance and
-    sensor noise)."""
+    sensor noise), rate [Hz] of the logged attitude, stick and position messages (0: the
+    scenario's 50 Hz attitude and stick, 25 Hz position)."""
 
     inputs: str = "steps"
     gusts: bool | str = False
@@ -60,6 +63,7 @@ class FlightSpec:
     t_event: float = 60.0
     duration: float = 120.0
     seed: int = 0
+    rate: float = 0.0
 
 
 def _steps(rng: np.random.Generator, t: float) -> list[tuple[float, float]]:
@@ -167,6 +171,8 @@ def fly(spec: FlightSpec, path: str | Path) -> dict:
         ap.dyn.step = _Plant(ap, spec, np.random.default_rng(rng.integers(2**63)), payload)
 
     over: dict = {"payload_mass": 0.0} if spec.event == "pickup" else {}
+    if spec.rate:
+        over["streams"] = {**base.streams, **dict.fromkeys(LOGGED, float(spec.rate))}
     if spec.air in TURBULENCE:
         over["wind"] = WindSpec(speed=6.0, direction=270.0, turbulence=TURBULENCE[spec.air])
     flight = sitl.simulate(base, seed=spec.seed, path=path, duration=spec.duration,

@@ -106,8 +106,8 @@ def run_flight(job: tuple) -> dict:
 
     from mavid.bench.detect_flights import FlightSpec, fly
 
-    inputs, air, event, t_event, duration, seed, folder = job
-    spec = FlightSpec(inputs, air, event, t_event, duration, seed)
+    inputs, air, event, t_event, duration, seed, folder, rate = job
+    spec = FlightSpec(inputs, air, event, t_event, duration, seed, rate)
     path = Path(folder) / f"online-{inputs}-{air}-{event}-{seed}.tlog"
     try:
         truth = fly(spec, path)
