@@ -189,3 +189,33 @@ def test_detected_change_in_gusts_counts_a_low_fit_percent_on_T_only():
     poor = copy.deepcopy(low)
     poor.fit_percent = 30.0  # below what the placement itself needs
     assert not _gust_usable(poor)
+
+
+def test_a_T_shorter_than_two_samples_may_back_a_detected_shift_when_precise():
+    """Logged at 10 Hz a roll T of 0.2 s is two samples: its fit is distrusted for that, but
+    its own T interval may still back a detected drop in gusts (eight eligible drops of
+    `bench detect --rate 10` went unreported for it); an imprecise T backs nothing."""
+    from mavid.drop import ChannelShift, drop_physics
+    from mavid.drop.analysis import _gust_usable
+    from mavid.identify.outcome import quality_warnings
+
+    rng = np.random.default_rng(3)
+    dt, n = 0.1, 1200
+    u = np.repeat(rng.uniform(-0.3, 0.3, n // 12 + 1), 12)[:n]
+    t = np.arange(n) * dt
+    pre, post = (identify(t, u, m.simulate(u, dt) + rng.normal(0, 0.002, n))
+                 for m in (SecondOrder(0.25, 0.5, 0.5), SecondOrder(0.19, 0.66, 0.5)))
+    assert post.T < 2 * dt and "unresolved" in post.reason_codes
+    assert not post.intervals_usable and _gust_usable(post)
+    assert drop_physics([ChannelShift("roll", pre, post)], gusty=True)[0] == "payload drop"
+    assert drop_physics([ChannelShift("roll", pre, post)])[0] == "change of dynamics"
+    vague = copy.deepcopy(post)
+    vague.T_ci = (0.5 * post.T, 1.5 * post.T)
+    assert not _gust_usable(vague)
+    other = copy.deepcopy(post)
+    other.warn("held-out segment disagrees")
+    assert not _gust_usable(other)
+    fresh = copy.deepcopy(post)
+    fresh.warnings, fresh.reasons, fresh.reason_codes = [], [], []
+    quality_warnings(fresh)  # the check itself gives the code
+    assert "unresolved" in fresh.reason_codes

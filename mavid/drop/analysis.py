@@ -334,16 +334,19 @@ def analyse_drop(log: FlightLog | None, channels: dict[str, Channel | ChannelErr
 def _gust_usable(r: Identification) -> bool:
     """Intervals that may back a detected change's shift: usable ones, or those of a fit
     distrusted only for its fit % below the trust bar (in gusts the disturbance's share of
-    the response lowers it even for the right model) or for an imprecise interval, whose fit
-    and T precision still pass what the placement itself needs (mavid.detect.refine)."""
+    the response lowers it even for the right model), for a T shorter than two samples (a
+    10 Hz log of a 0.2 s roll: T's own interval says how well the data place it) or for an
+    imprecise interval, whose fit and T precision still pass what the placement itself
+    needs (mavid.detect.refine)."""
     from mavid.detect.refine import MAX_REL_T_CI, MIN_REFINE_FIT
-    from mavid.identify.result import REASON_IMPRECISE, REASON_LOW_FIT
+    from mavid.identify.result import REASON_IMPRECISE, REASON_LOW_FIT, REASON_UNRESOLVED
 
     if r.intervals_usable:
         return True
     codes = set(r.reason_codes)
     lo, hi = r.T_ci
-    return bool(REASON_LOW_FIT in codes and codes <= {REASON_LOW_FIT, REASON_IMPRECISE}
+    return bool(codes & {REASON_LOW_FIT, REASON_UNRESOLVED}
+                and codes <= {REASON_LOW_FIT, REASON_IMPRECISE, REASON_UNRESOLVED}
                 and r.fit_percent > MIN_REFINE_FIT and r.T > 0 and math.isfinite(hi - lo)
                 and (hi - lo) / r.T <= MAX_REL_T_CI)
 

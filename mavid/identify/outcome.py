@@ -12,6 +12,7 @@ from mavid.identify.result import (
     MIN_FIT_PERCENT,
     NAN_CI,
     REASON_LOW_FIT,
+    REASON_UNRESOLVED,
     Identification,
     nrmse_fit,
 )
@@ -61,12 +62,19 @@ def quality_warnings(res: Identification) -> None:
     for message, untrustworthy in parameter_warnings(
             res.T, res.zeta, res.k, res.T_ci, res.zeta_ci, res.k_ci, dt, res.delay,
             exact=res.fit_percent >= 99.9, fixed=res.fixed):
-        res.warn(message, untrustworthy)
+        unresolved = res.T < 2 * dt and message == unresolved_message(res.T, dt)
+        res.warn(message, untrustworthy, code=REASON_UNRESOLVED if unresolved else "")
     if not math.isfinite(res.fit_percent):
         res.warn("fit % undefined: the response is constant")
     elif res.fit_percent < MIN_FIT_PERCENT:
         res.warn(f"fit {fit_text(res.fit_percent)} % is below {MIN_FIT_PERCENT:.0f} %: the "
                  "second-order model explains the response poorly", code=REASON_LOW_FIT)
+
+
+def unresolved_message(T: float, dt: float) -> str:
+    """The warning of a T [s] shorter than two samples dt [s]."""
+    return (f"T={T:.3g} s is shorter than two samples ({2 * dt:.3g} s): not resolvable at "
+            "this sample rate")
 
 
 def parameter_warnings(T: float, zeta: float, k: float, T_ci: tuple[float, float],
@@ -82,8 +90,7 @@ def parameter_warnings(T: float, zeta: float, k: float, T_ci: tuple[float, float
         out.append((f"negative damping ratio zeta={zeta:.3g}: the identified model is unstable",
                     True))
     if T < 2 * dt:
-        out.append((f"T={T:.3g} s is shorter than two samples ({2 * dt:.3g} s): not "
-                    "resolvable at this sample rate", True))
+        out.append((unresolved_message(T, dt), True))
     if delay < -0.5 * dt:
         out.append((f"delay {delay:.3g} s is negative: the logged stick lags the response "
                     "(timestamps skewed, or the input is sampled after the step)", False))

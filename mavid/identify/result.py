@@ -19,6 +19,7 @@ MIN_FIT_PERCENT = 60.0
 REASON_LOW_FIT = "low_fit"  # fit % below MIN_FIT_PERCENT
 REASON_IMPRECISE = "imprecise"  # an interval too wide for the trust bar (mavid.identify.trust)
 REASON_UNCONVERGED = "unconverged"  # the SRIVC iterations stopped before converging
+REASON_UNRESOLVED = "unresolved"  # T shorter than two samples (mavid.identify.outcome)
 REASON_OTHER = "other"
 
 
