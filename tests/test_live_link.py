@@ -405,7 +405,7 @@ def test_live_trust_rules_match_analyze():
     from mavid.live import LiveSession
     from mavid.online import HOLDING, OnlineEstimate
 
-    w = [m for m, bad in parameter_warnings(0.5, -0.066, 1.0, (0.45, 0.55), (-0.134, 0.002),
+    w = [m for m, bad, _ in parameter_warnings(0.5, -0.066, 1.0, (0.45, 0.55), (-0.134, 0.002),
                                             (0.9, 1.1), 0.02) if bad]
     assert len(w) == 2 and "negative damping" in w[0] and "wider than the estimate" in w[1]
     s = LiveSession()

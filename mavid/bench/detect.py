@@ -279,10 +279,9 @@ def table(summary: list[dict], events: list[dict], real: list[dict]) -> str:
 
 def run(args: argparse.Namespace) -> int:
     from mavid.cli_checks import count, seed
-
-    count(args.flights, "--flights")
     from mavid.errors import MavidError
 
+    count(args.flights, "--flights")
     count(args.jobs, "--jobs")
     seed(args.seed)
     if args.rate and not 1.0 <= args.rate <= 200.0:

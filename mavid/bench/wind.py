@@ -318,10 +318,9 @@ def run(args: argparse.Namespace) -> int:
     if bad or not levels:
         raise MavidError(f"unknown turbulence level(s) {', '.join(bad) or '(none)'}; choose "
                          f"from {', '.join(LEVELS)}")
-    if args.flights < 1:
-        raise MavidError("--flights must be >= 1")
-    from mavid.cli_checks import seed
+    from mavid.cli_checks import count, seed
 
+    count(args.flights, "--flights")
     seed(args.seed)
     if args.duration < 30:
         raise MavidError("--duration must be >= 30 s (the pilot needs room for manoeuvres)")

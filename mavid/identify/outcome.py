@@ -59,11 +59,10 @@ def build(prob: Problem, t: np.ndarray, x: np.ndarray, var: dict[str, float], me
 def quality_warnings(res: Identification) -> None:
     """The checks every method's result gets: negative damping, wide intervals, low fit."""
     dt = float(res.t[1] - res.t[0]) if res.t is not None and res.t.size > 1 else math.nan
-    for message, untrustworthy in parameter_warnings(
+    for message, untrustworthy, code in parameter_warnings(
             res.T, res.zeta, res.k, res.T_ci, res.zeta_ci, res.k_ci, dt, res.delay,
             exact=res.fit_percent >= 99.9, fixed=res.fixed):
-        unresolved = res.T < 2 * dt and message == unresolved_message(res.T, dt)
-        res.warn(message, untrustworthy, code=REASON_UNRESOLVED if unresolved else "")
+        res.warn(message, untrustworthy, code=code)
     if not math.isfinite(res.fit_percent):
         res.warn("fit % undefined: the response is constant")
     elif res.fit_percent < MIN_FIT_PERCENT:
@@ -71,39 +70,34 @@ def quality_warnings(res: Identification) -> None:
                  "second-order model explains the response poorly", code=REASON_LOW_FIT)
 
 
-def unresolved_message(T: float, dt: float) -> str:
-    """The warning of a T [s] shorter than two samples dt [s]."""
-    return (f"T={T:.3g} s is shorter than two samples ({2 * dt:.3g} s): not resolvable at "
-            "this sample rate")
-
-
 def parameter_warnings(T: float, zeta: float, k: float, T_ci: tuple[float, float],
                        zeta_ci: tuple[float, float], k_ci: tuple[float, float], dt: float,
                        delay: float = 0.0, exact: bool = False,
-                       fixed: tuple[str, ...] = ()) -> list[tuple[str, bool]]:
-    """(message, untrustworthy) for parameters T [s], zeta, k with 95 % intervals, sampled
-    every dt [s]: the checks on the numbers alone (shared by the batch fits and `mavid live`).
-    Parameters in `fixed` are held by the method (paper: k = 1): their intervals are not
-    judged."""
-    out: list[tuple[str, bool]] = []
+                       fixed: tuple[str, ...] = ()) -> list[tuple[str, bool, str]]:
+    """(message, untrustworthy, reason code: REASON_* or "" for the default) for parameters
+    T [s], zeta, k with 95 % intervals, sampled every dt [s]: the checks on the numbers
+    alone (shared by the batch fits and `mavid live`). Parameters in `fixed` are held by the
+    method (paper: k = 1): their intervals are not judged."""
+    out: list[tuple[str, bool, str]] = []
     if zeta < 0:
         out.append((f"negative damping ratio zeta={zeta:.3g}: the identified model is unstable",
-                    True))
+                    True, ""))
     if T < 2 * dt:
-        out.append((unresolved_message(T, dt), True))
+        out.append((f"T={T:.3g} s is shorter than two samples ({2 * dt:.3g} s): not "
+                    "resolvable at this sample rate", True, REASON_UNRESOLVED))
     if delay < -0.5 * dt:
         out.append((f"delay {delay:.3g} s is negative: the logged stick lags the response "
-                    "(timestamps skewed, or the input is sampled after the step)", False))
+                    "(timestamps skewed, or the input is sampled after the step)", False, ""))
     for name, val, ci in (("T", T, T_ci), ("zeta", zeta, zeta_ci), ("k", k, k_ci)):
         if name in fixed:
             continue
         if ci is NAN_CI or not all(math.isfinite(c) for c in ci):
             out.append((f"{name}: confidence interval could not be computed (ill-conditioned)",
-                        True))
+                        True, ""))
         elif ci[1] - ci[0] <= 1e-9 * abs(val) and not exact:
             out.append((f"{name}: 95 % interval is degenerate (zero width on inexact data)",
-                        True))
+                        True, ""))
         elif ci[1] - ci[0] > abs(val):
             out.append((f"{name}: 95 % interval [{num_text(ci[0])}, {num_text(ci[1])}] is "
-                        f"wider than the estimate {num_text(val)}", True))
+                        f"wider than the estimate {num_text(val)}", True, ""))
     return out

@@ -32,7 +32,7 @@ def diverged(r: Identification) -> bool:
 def interval_checks(res: Identification) -> None:
     """The interval checks of parameter_warnings and _precision again after widening (a
     parameter already warned about keeps its warning)."""
-    for message, untrustworthy in parameter_warnings(
+    for message, untrustworthy, _ in parameter_warnings(
             res.T, res.zeta, res.k, res.T_ci, res.zeta_ci, res.k_ci, _dt(res), res.delay,
             exact=res.fit_percent >= 99.9, fixed=res.fixed):
         # the interval checks again on the wider intervals (a narrower one's still hold)

@@ -362,7 +362,8 @@ class LiveSession:
         dt = float(np.median(np.diff(st.t_last))) if st.t_last and len(st.t_last) > 1 \
             else math.nan
         d["warnings"] = warns = [] if e.state == NOT_IDENTIFIABLE else [
-            w for w, bad in parameter_warnings(e.T, e.zeta, e.k, e.T_ci, e.zeta_ci, e.k_ci, dt)
+            w for w, bad, _ in parameter_warnings(e.T, e.zeta, e.k, e.T_ci, e.zeta_ci, e.k_ci,
+                                                  dt)
             if bad]
         lk = st.link or self.modes.link(name)
         d.update(mode=lk.mode, link=lk.kind, expected_k=lk.expected_k,
