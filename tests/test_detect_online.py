@@ -110,6 +110,15 @@ def test_model_step_is_the_exact_zero_order_hold_discretisation():
     assert model_step(0.0625, -0.1, 0.02) is None  # unstable: no instruments from it
 
 
+def test_model_step_of_a_stiff_model_does_not_overflow():
+    # T^2 -> 0 (a large alarm step taken as the new reference): e^{-b/a h} underflows, the
+    # first-order pole 1/b remains; cosh/sinh of the eigenvalues' spread overflowed here
+    m = model_step(1e-9, 1.0, 0.1)
+    assert m is not None and all(np.isfinite(m))
+    assert m[0] == pytest.approx(np.exp(-0.1), rel=1e-6)
+    assert m[4] == pytest.approx(1.0 - np.exp(-0.1), rel=1e-6)
+
+
 def test_ar_whitener_recovers_a_known_ar_process():
     from scipy.signal import lfilter
 

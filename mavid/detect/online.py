@@ -57,6 +57,8 @@ STICK_LINE = 24
 SCALE_TIME = 10.0
 #: Largest inflation the calibration may find (more means the model does not fit the channel).
 SCALE_MAX = 4.0
+#: Largest factor on T^2, 2 T zeta or k that a re-armed reference takes from an alarm's window.
+RESTART_RATIO = 4.0
 
 
 def quiet_mean(dof: int, low: float) -> float:
@@ -324,9 +326,13 @@ class OnlineChangeDetector:
         alarm = Alarm(t_change, t, s, self._estimate(t, self.model, None),
                       self._estimate(t, after, self.cov))
         self.alarms.append(alarm)
-        # Re-arm: the reference restarts from what follows, from the recent model.
-        if model_step(after[0], after[1], max(self._h, 1e-3)) is not None:
+        # Re-arm: the reference restarts from what follows, from the recent model; one that
+        # moved more than RESTART_RATIO (a window's noise, not a payload) from the least squares
+        if all(1.0 / RESTART_RATIO <= 1.0 + v <= RESTART_RATIO for v in d[:3]) and \
+                model_step(after[0], after[1], max(self._h, 1e-3)) is not None:
             self.model, self._h = [float(v) for v in after], -1.0
+        else:
+            self.model = None
         self._new_reference()
         self.stat = 0.0
         return alarm

@@ -10,6 +10,8 @@ from collections import deque
 
 import numpy as np
 
+from mavid.lti2 import _expm2
+
 
 def model_step(a: float, b: float, h: float) -> tuple[float, ...] | None:
     """Exact zero-order-hold step over h [s] of a r'' + b r' + r = v (a = T^2 [s^2],
@@ -18,18 +20,9 @@ def model_step(a: float, b: float, h: float) -> tuple[float, ...] | None:
     if not (a > 0 and b > 0):
         return None
     a0, a1 = 1.0 / a, b / a
-    mu, q = -0.5 * a1, 0.25 * a1 * a1 - a0  # A = mu I + N, N^2 = q I
-    if q > 1e-12:
-        r = math.sqrt(q)
-        c, s = math.cosh(r * h), math.sinh(r * h) / r
-    elif q < -1e-12:
-        r = math.sqrt(-q)
-        c, s = math.cos(r * h), math.sin(r * h) / r
-    else:
-        c, s = 1.0, h
-    e = math.exp(mu * h)
-    p00, p01 = e * (c + s * 0.5 * a1), e * s
-    p10, p11 = -e * s * a0, e * (c - s * 0.5 * a1)
+    # a stiff model (T^2 -> 0 after a large alarm step) has e^{lambda h} far below 1e-300:
+    # the closed form of lti2 takes the eigenvalues apart instead of cosh/sinh, no overflow
+    p00, p01, p10, p11 = _expm2(0.0, h, -a0 * h, -a1 * h)
     return p00, p01, p10, p11, 1.0 - p11 - a1 * p01, a0 * p01
 
 
