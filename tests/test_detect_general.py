@@ -80,3 +80,22 @@ def test_bench_flights_logged_at_10_hz(tmp_path):
     assert a is not None and a.detection is not None
     lo, hi = a.detection.interval
     assert lo <= truth["event"]["time"] <= hi
+
+
+@pytest.mark.parametrize("seed,t_event,duration", [(1, 55.4, 65.5), (2, 50.0, 58.0)])
+def test_a_drop_near_the_end_of_the_data_is_bounded_from_both_sides(tmp_path, seed, t_event,
+                                                                     duration):
+    """A log (or a live buffer) that ends 8-10 s after the drop: each channel's scan has no
+    candidates in its last 6 s of excitation, and without its end held the joint peak fell
+    back to where every channel still had candidates, 2-6 s before the drop in an interval
+    that excluded it."""
+    from mavid.drop import detect_drop
+
+    path = tmp_path / "end.tlog"
+    truth = fly(FlightSpec("steps", False, "drop", t_event, duration, seed), path)
+    t_true = truth["event"]["time"]
+    det = detect_drop(extract_channels(load(path)))
+    assert det.detected
+    lo, hi = det.interval
+    assert lo <= t_true <= hi, (lo, t_true, hi)
+    assert hi - lo < 5.0 and abs(det.t - t_true) < 1.0

@@ -98,12 +98,24 @@ def seen(p: ChangeProfile, grid: np.ndarray, reach: float = REACH) -> np.ndarray
 
 
 def contributions(profiles: list[ChangeProfile], grid: np.ndarray,
-                  reach: float = REACH) -> np.ndarray:
-    """[channels x grid] LR of each profile where it can see a change, else 0."""
+                  reach: float = REACH, hold: bool = False) -> np.ndarray:
+    """[channels x grid] LR of each profile where it can see a change, else 0. hold: also
+    between a profile's end candidate and its last counted sample (and its first counted
+    sample and first candidate), its end value: a change there has less than min_side of
+    counted time on one side, so the channel cannot say where in that stretch it lies, not
+    that it is not there (a log or a live buffer that ends soon after the change)."""
     out = np.zeros((len(profiles), grid.size))
     for k, p in enumerate(profiles):
         inside = (grid >= p.t[0]) & (grid <= p.t[-1]) & seen(p, grid, reach)
         out[k, inside] = np.interp(grid[inside], p.t, p.stat)
+        if not hold:
+            continue
+        first, last = p.span
+        ends = seen(p, p.t[[0, -1]], reach)
+        if ends[0]:
+            out[k, (grid >= first) & (grid < p.t[0])] = p.stat[0]
+        if ends[1]:
+            out[k, (grid > p.t[-1]) & (grid <= last)] = p.stat[-1]
     return out
 
 
@@ -126,9 +138,16 @@ def detect_change(profiles: list[ChangeProfile], threshold: float = DEFAULT_THRE
     if not profiles:
         return Detection(False, math.nan, 0.0, threshold, by_name)
     lo = min(float(p.t[0]) for p in profiles)
-    hi = max(float(p.t[-1]) for p in profiles)
+    first = min(float(np.nanmin([p.t[0], p.span[0]])) for p in profiles)
+    lo -= math.ceil((lo - first) / step - 1e-9) * step  # on the candidates' grid, held ends too
+    hi = max(float(np.nanmax([p.t[-1], p.span[1]])) for p in profiles)
     grid = np.arange(lo, hi + step / 2, step)
-    per = contributions(profiles, grid, reach)
+    # The threshold sees each channel's candidates only; the time and its set also see the
+    # ends held (contributions), else a change near the end of the data is pulled back to
+    # where every channel still has candidates, its set excluding the truth (a live buffer
+    # 10 s after a drop: 51.2 s in [49.7, 52.2] for a drop at 55.4).
+    stat = float(contributions(profiles, grid, reach).sum(axis=0).max())
+    per = contributions(profiles, grid, reach, hold=True)
     joint = per.sum(axis=0)
     i = int(np.argmax(joint))
     peak = float(joint[i])
@@ -141,6 +160,6 @@ def detect_change(profiles: list[ChangeProfile], threshold: float = DEFAULT_THRE
         if per[k, j] >= CHANNEL_LEVEL:
             support += 1
             direction[p.name] = p.T_ratio(t_hat)
-    return Detection(peak > threshold and support >= min_channels, t_hat, peak, threshold,
+    return Detection(stat > threshold and support >= min_channels, t_hat, stat, threshold,
                      by_name, grid, joint, (float(grid[inside[0]]), float(grid[inside[-1]])),
                      support, direction)

@@ -82,6 +82,9 @@ class ChangeProfile:
     T_post: np.ndarray = field(default_factory=lambda: np.zeros(0))
     excited: np.ndarray = field(default_factory=lambda: np.zeros(0, bool))
     order: int = 0
+    #: first and last counted sample [s]: within them, beyond the candidates (less than
+    #: min_side of counted time on one side), the channel cannot tell a change's time
+    span: tuple[float, float] = (math.nan, math.nan)
 
     @property
     def peak(self) -> tuple[float, float]:
@@ -285,8 +288,9 @@ def change_profile(t: np.ndarray, u: np.ndarray, y: np.ndarray, *, bandwidth: fl
     stat = np.where(np.isfinite(stat), np.maximum(stat, 0.0), 0.0)
     # candidate i splits samples [0, i) | [i, n): t[i] is the first sample of the new model
     # (after whitening: the first whose filter window reaches into the new model)
+    counted = t[w > 0]
     return ChangeProfile(name, t[idx], stat, float(cnt[n]) / corr, corr, t_pre, t_post,
-                         w[idx] > 0, p)
+                         w[idx] > 0, p, (float(counted[0]), float(counted[-1])))
 
 
 def _ls_profile(name: str, t: np.ndarray, phi: np.ndarray, z: np.ndarray, w: np.ndarray,
@@ -309,4 +313,6 @@ def _ls_profile(name: str, t: np.ndarray, phi: np.ndarray, z: np.ndarray, w: np.
         t_pre = np.sqrt(np.where(th_pre[:, 0] > 0, th_pre[:, 0], np.nan)) / bandwidth
         t_post = np.sqrt(np.where(th_post[:, 0] > 0, th_post[:, 0], np.nan)) / bandwidth
     stat = np.where(np.isfinite(stat), np.maximum(stat, 0.0), 0.0)
-    return ChangeProfile(name, t[idx], stat, n_eff, corr, t_pre, t_post, w[idx] > 0)
+    counted = t[w > 0]
+    return ChangeProfile(name, t[idx], stat, n_eff, corr, t_pre, t_post, w[idx] > 0,
+                         span=(float(counted[0]), float(counted[-1])))
