@@ -48,20 +48,26 @@ REFDATA = _refdata()
 LOG_SUFFIXES = (".tlog", ".bin", ".ulg", ".px4log")
 
 
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--flights", type=int, default=30,
-                        help="drop flights per case (default 30; no-drop: max(10, N/3) per case)")
+def add_flight_arguments(parser: argparse.ArgumentParser, flights: int, air: str) -> None:
+    """The flight benchmarks' options (bench detect, bench live; checked by flight_args)."""
+    parser.add_argument("--flights", type=int, default=flights,
+                        help=f"drop flights per case (default {flights}; no-drop: max(10, N/3) "
+                             "per case)")
     parser.add_argument("-j", "--jobs", type=int, default=2, help="worker processes (default 2)")
     parser.add_argument("--duration", type=float, default=120.0, help="flight length [s]")
     parser.add_argument("--seed", type=int, default=0, help="first seed")
     parser.add_argument("--rate", type=float, default=0.0,
                         help="log rate [Hz] of attitude, stick and position (default: the "
                              "SITL's 50 Hz attitude and stick, 25 Hz position)")
-    parser.add_argument("--refdata", default=str(REFDATA), help="folder of real logs")
-    parser.add_argument("--air", default="calm,ou,dryden",
+    parser.add_argument("--air", default=air,
                         help="comma-separated air cases: calm, ou (first-order gusts), dryden "
-                             "(SITL moderate turbulence; default all three)")
+                             f"(SITL moderate turbulence), dryden-light/-severe (default {air})")
     parser.add_argument("--json", action="store_true", help="one JSON object on stdout")
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    add_flight_arguments(parser, 30, "calm,ou,dryden")
+    parser.add_argument("--refdata", default=str(REFDATA), help="folder of real logs")
 
 
 def measurable(log, chans, t_true: float) -> bool:
@@ -277,7 +283,10 @@ def table(summary: list[dict], events: list[dict], real: list[dict]) -> str:
     return "\n".join(lines)
 
 
-def run(args: argparse.Namespace) -> int:
+def flight_args(args: argparse.Namespace) -> tuple[str, ...]:
+    """Check the flight benchmarks' --flights, --jobs, --seed, --rate [Hz] and --air (one
+    line each for a mistake, MavidError); the air cases."""
+    from mavid.bench.detect_flights import AIRS
     from mavid.cli_checks import count, seed
     from mavid.errors import MavidError
 
@@ -287,17 +296,20 @@ def run(args: argparse.Namespace) -> int:
     if args.rate and not 1.0 <= args.rate <= 200.0:
         raise MavidError(f"--rate {args.rate:g}: must be 1-200 Hz (the SITL steps at 200 Hz) "
                          "or 0 for the scenario's rates")
+    airs = tuple(a.strip() for a in args.air.split(",") if a.strip())
+    bad = [a for a in airs if a not in AIRS]
+    if bad or not airs:
+        raise MavidError(f"--air: unknown {', '.join(bad) or '(none)'} (choose from "
+                         f"{', '.join(AIRS)})")
+    return airs
+
+
+def run(args: argparse.Namespace) -> int:
+    airs = flight_args(args)
     tic = time.perf_counter()
     real_paths = sorted(str(p) for p in Path(args.refdata).glob("*")
                         if p.suffix.lower() in LOG_SUFFIXES) if Path(args.refdata).is_dir() else []
     with tempfile.TemporaryDirectory(prefix="mavid-bench-detect-") as folder:
-        airs = tuple(a.strip() for a in args.air.split(",") if a.strip())
-        from mavid.bench.detect_flights import AIRS
-        bad = [a for a in airs if a not in AIRS]
-        if bad or not airs:
-            print(f"mavid bench detect: error: --air: unknown {', '.join(bad) or '(none)'} "
-                  f"(choose from {', '.join(AIRS)})", file=sys.stderr)
-            return 2
         todo = jobs(args.flights, args.duration, args.seed, folder, airs, args.rate)
         ev_jobs = [(args.seed + k, float(np.random.default_rng([k, 3]).uniform(60, 120)), folder)
                    for k in range(5)]

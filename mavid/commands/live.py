@@ -125,6 +125,9 @@ class TableSink:
 
     def event(self, ev: dict) -> None:
         kind = ev["event"]
+        if kind == "drop" and ev.get("revised"):
+            self.con.print(f"drop placed again on the data since: {ev['t']:.2f} s (was "
+                           f"{ev['revised']['t_before']:.2f} s)")
         if kind == "drop" and ev.get("drop") is not None:
             self.con.print(self._drop_table(ev["drop"]))
             for line in self._readings(ev["drop"]):

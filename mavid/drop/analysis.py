@@ -293,9 +293,11 @@ def detect_drop(channels: dict[str, Channel | ChannelError],
 
 def analyse_drop(log: FlightLog | None, channels: dict[str, Channel | ChannelError], *,
                  t_drop: float | None = None, threshold: float = DEFAULT_THRESHOLD,
-                 method: str = "default") -> DropAnalysis | None:
+                 method: str = "default",
+                 detection: Detection | None = None) -> DropAnalysis | None:
     """The drop (logged, given as t_drop [s since log start], or detected) and its shifts;
-    None when the log records none and the detector finds none."""
+    None when the log records none and the detector finds none. detection: detect_drop's
+    outcome on these channels when the caller has it (not searched again)."""
     ev = find_drop_event(log) if (log is not None and t_drop is None) else None
     if t_drop is not None:
         t, source, detail, det = t_drop, "event", "given drop time", None
@@ -304,7 +306,7 @@ def analyse_drop(log: FlightLog | None, channels: dict[str, Channel | ChannelErr
         t, source, detail, det = ev.t, "event", ev.text, None
         excl = (t - GUARD, t + GUARD)
     else:
-        det = detect_drop(channels, threshold)
+        det = detection if detection is not None else detect_drop(channels, threshold)
         if not det.detected:
             return None
         t, source = det.t, "detected"

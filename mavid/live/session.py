@@ -32,11 +32,14 @@ restart, a drop report already made is kept. Rows carry analyze's trust rules
 (mavid.identify.outcome.parameter_warnings) and, when not identifiable, a precise reason.
 
 Drop: a release the vehicle confirms (an accepted COMMAND_ACK of a release command aimed at it,
-dated by the command, or a release STATUSTEXT from it) gives the time; otherwise an online alarm
-(mavid.detect.OnlineChangeDetector) triggers the offline search over the buffered samples
-(mavid.drop.detect_drop), which confirms it and places it; while a channel's online test is
-still learning its reference (its first ~30 s of excitation) the search runs every
-WARMUP_EVERY s instead.
+dated by the command, or a release STATUSTEXT from it) gives the time; otherwise the offline
+search over the buffered samples (mavid.drop.analyse_drop, as `mavid analyze` searches a log)
+finds it, places it and backs it with a channel's significant shift.
+The search runs on an online alarm (mavid.detect.OnlineChangeDetector, the cue), every
+WARMUP_EVERY s while a channel's cue is still learning its reference, and every SEARCH_EVERY s
+or more in any case (the cue is weak in a slow log); a detected drop is placed again on the
+data that follow (REFINE_EVERY, a "drop" event with "revised"), and the final report (and a
+reboot) searches once more on everything received.
 """
 
 from __future__ import annotations
@@ -68,6 +71,17 @@ from mavid.online import NOT_IDENTIFIABLE, OnlineConfig, OnlineEstimator
 BANDWIDTH = {"roll": 4.0, "pitch": 4.0, "yaw_rate": 6.0, "altitude": 1.2, "climb_rate": 1.5,
              "vx": 1.3, "vy": 1.3, "roll_rate": 6.0, "pitch_rate": 6.0}
 CONFIRM_EVERY = 5.0  # s between offline confirmations of online alarms
+#: Offline searches without a cue: every SEARCH_EVERY s, and at least SEARCH_SHARE of the
+#: excited time so far apart (each search costs in proportion to the buffers: over a flight
+#: the searches cost a few times the last one). The online cue is weak in slow logs (10 Hz:
+#: 40 samples in its 4 s memory; it cued 10 of 72 drops live found 12 of 48 on).
+SEARCH_EVERY = 20.0
+SEARCH_SHARE = 0.2
+#: After a detected drop the search runs again every REFINE_EVERY s for REFINE_FOR s: the
+#: first one sees a few seconds after the change, the later ones place it on more data.
+REFINE_EVERY = 10.0
+REFINE_FOR = 60.0
+REFIT_MOVE = 0.1  # s the refined time must move before the shifts are fitted again
 WARMUP_EVERY = 10.0  # s between offline searches while an excited channel's cue has no reference
 WARMUP_LIMIT = 90.0  # s of a channel's samples after which its cue alone triggers searches
 MIN_SAMPLES = 20  # samples of a channel before it goes into a drop report
@@ -114,6 +128,8 @@ class LiveSession:
         self.n_messages = 0
         self.n_reboots = 0
         self.n_stale = 0  # vehicle frames from before its current time line (skipped)
+        self.n_searches = 0  # offline drop searches run, and their CPU time [s]
+        self.search_seconds = 0.0
         self.last_vehicle_wall: float | None = None  # wall time [s] of its last message
         self._prelock: deque = deque(maxlen=PRELOCK)
         self.modes = ModeTracker()  # fed with the chosen vehicle's messages only
@@ -130,6 +146,10 @@ class LiveSession:
         self.drop_detail = ""
         self._last_confirm = -math.inf
         self._pending_alarm = False
+        self._t_detected = math.nan  # vehicle time [s] of the search that first detected
+        self._detected = None  # its latest analysis (mavid.drop.DropAnalysis)
+        self._unbacked_since = math.nan  # first search that detected but could not back
+        self._searched_final = False
 
     def _state(self, name: str) -> ChannelState:
         st = self.channels.get(name)
@@ -242,10 +262,24 @@ class LiveSession:
             st.t_first = t if st.t_first is None else st.t_first
             if self.detect and self.drop_t is None and st.det.update(t, u, y) is not None:
                 self._pending_alarm = True
-        if self.detect and self.drop_t is None and (
-                self._pending_alarm and self.x.t_boot - self._last_confirm >= CONFIRM_EVERY
-                or self._warming() and self.x.t_boot - self._last_confirm >= WARMUP_EVERY):
+        if self.detect and self._search_due():
             self._confirm(events)
+
+    def _search_due(self) -> bool:
+        """Whether the offline search runs now: an online alarm (every CONFIRM_EVERY s at
+        most), a channel's cue still warming up (WARMUP_EVERY), the periodic search
+        (SEARCH_EVERY, SEARCH_SHARE); after a detection, its refinement (REFINE_EVERY)."""
+        t = self.x.t_boot
+        since = t - self._last_confirm
+        if self.drop_t is not None:
+            return (self.drop_source == "detected" and t - self._t_detected <= REFINE_FOR
+                    and since >= REFINE_EVERY)
+        if self._pending_alarm and since >= CONFIRM_EVERY or \
+                self._warming() and since >= WARMUP_EVERY:
+            return True
+        starts = [st.t_first for st in self.channels.values()
+                  if st.n_excited > 0 and st.t_first is not None]
+        return bool(starts) and since >= max(SEARCH_EVERY, SEARCH_SHARE * (t - min(starts)))
 
     def _warming(self) -> bool:
         """Some channel took excited samples but its online test has no reference yet (the
@@ -282,6 +316,8 @@ class LiveSession:
         """The vehicle rebooted: keep its drop report, restart estimators and buffers."""
         self.n_reboots += 1
         t_old = self.x.t_boot
+        if self.detect and self.drop_source != "event":
+            self._confirm([], final=True)  # the old boot's last search, on all its data
         if self.drop_t is not None:
             self.reports.append(self.report(final=True) or {})
         self._new_boot()
@@ -296,16 +332,44 @@ class LiveSession:
         events.append({"event": "drop", "t": t, "source": source, "detail": detail,
                        "drop": self.report()})
 
-    def _confirm(self, events: list[dict]) -> None:
-        """An online alarm: search the buffers offline and accept a confirmed change."""
+    def _confirm(self, events: list[dict], final: bool = False) -> None:
+        """Search the buffers offline as `mavid analyze` searches a log (mavid.drop: the change
+        detected, placed, and backed by a channel's significant shift) and accept what it
+        finds. A change detected but not yet backed (too little after it) is searched again
+        CONFIRM_EVERY s later. Once found, it is placed again on the data since (a "drop"
+        event with "revised" when the time moved; the shifts are fitted again when it moved
+        by more than REFIT_MOVE s, and at the end)."""
         self._last_confirm = self.x.t_boot
         self._pending_alarm = False
-        chans = self.channel_data()
         kw = {} if self.threshold is None else {"threshold": self.threshold}
-        det = detect_drop(chans, **kw)
-        if det.detected:
-            self._set_drop(det.t, "detected", f"change of dynamics detected (joint likelihood "
-                           f"ratio {det.stat:.0f} > {det.threshold:.0f})", events)
+        tic = time.perf_counter()
+        try:
+            chans = self.channel_data()
+            det = detect_drop(chans, **kw)
+            if not det.detected:
+                return
+            old = self.drop_t
+            if old is not None and not final and self._detected is not None and \
+                    abs(det.t - old) <= REFIT_MOVE:
+                return
+            a = analyse_drop(None, chans, detection=det, **kw)
+        finally:
+            self.n_searches += 1
+            self.search_seconds += time.perf_counter() - tic
+        if a is None or a.source != "detected":
+            if old is None:  # detected, not yet backed: again soon, for REFINE_FOR s
+                if math.isnan(self._unbacked_since):
+                    self._unbacked_since = self.x.t_boot
+                self._pending_alarm = self.x.t_boot - self._unbacked_since <= REFINE_FOR
+            return
+        self._detected = a
+        if old is None:
+            self._t_detected = self.x.t_boot
+        elif self.drop_source != "detected" or abs(a.t - old) <= 1e-6:
+            return
+        self._set_drop(a.t, "detected", a.detail, events)
+        if old is not None:
+            events[-1]["revised"] = {"t_before": old}
 
     # -- read-outs --------------------------------------------------------------------------
     def channel_data(self, gate: bool = True) -> dict[str, object]:
@@ -390,8 +454,10 @@ class LiveSession:
         """The drop report now (None before any drop); post values use what has arrived."""
         if self.drop_t is None:
             return None
-        chans = self.channel_data()
-        a = analyse_drop(None, chans, t_drop=self.drop_t)
+        if self.drop_source == "detected" and self._detected is not None:
+            a = self._detected  # the latest search's analysis (final: on everything received)
+        else:
+            a = analyse_drop(None, self.channel_data(), t_drop=self.drop_t)
         if a is None:
             return None
         d = a.to_dict()
@@ -402,7 +468,12 @@ class LiveSession:
         return d
 
     def final_report(self) -> dict:
-        """Everything at the end: estimates, drop reports (one per boot with a drop)."""
+        """Everything at the end: estimates, drop reports (one per boot with a drop). Without
+        a logged release the offline search runs once more on everything received (what
+        `mavid analyze` of the link's tlog would search)."""
+        if self.detect and not self._searched_final and self.drop_source != "event":
+            self._searched_final = True
+            self._confirm([], final=True)
         reports = [r for r in self.reports if r]
         last = self.report(final=True)
         if last:
@@ -411,5 +482,6 @@ class LiveSession:
                 "flight": self.flight(), "modes": self.modes.timeline().to_dict(),
                 "reboots": self.n_reboots, "reboot_events": self.reboot_events,
                 "stale_frames": self.n_stale, "others": self.prov.others(),
+                "searches": {"n": self.n_searches, "seconds": self.search_seconds},
                 "channels": self.rows(), "drop": reports[-1] if reports else None,
                 "drops": reports}

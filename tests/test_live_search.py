@@ -1,0 +1,41 @@
+"""Silent drops as `mavid live` reports them (issue 12): the offline search runs on the online
+cue, periodically (the cue is weak in a slow log), again after a detection on the data since,
+and once more at the end; a report is made only when analyze would make it (backed by a
+channel's significant shift)."""
+
+from __future__ import annotations
+
+from mavid.bench.detect_flights import FlightSpec, fly
+from mavid.bench.live import replay_live, summarise, table
+from mavid.drop import CHANGE_OF_DYNAMICS, PAYLOAD_DROP
+
+
+def test_live_finds_a_silent_drop_in_a_10_hz_log(tmp_path):
+    """bench detect's steps flight 1, logged at 10 Hz: the online cue (40 samples in its 4 s
+    memory) never alarmed on it and live reported nothing; the periodic search finds it."""
+    path = tmp_path / "f10.tlog"
+    truth = fly(FlightSpec("steps", "calm", "drop", 55.42254535993637, 120.0, 1, 10.0), path)
+    t_true = truth["event"]["time"]
+    r = replay_live(path)
+    first, final = r["first"], r["final"]
+    assert first is not None and first["kind"] == PAYLOAD_DROP and first["at"] > t_true
+    assert final["source"] == "detected" and final["kind"] == PAYLOAD_DROP
+    lo, hi = final["interval"]
+    assert lo <= t_true <= hi, (lo, t_true, hi)
+    assert abs(final["t"] - t_true) < 0.5 and hi - lo < 5.0
+    assert r["searches"] >= 3 and r["search_seconds"] > 0
+
+
+def test_live_reads_a_pick_up_as_a_change_and_stays_silent_without_one(tmp_path):
+    rows = []
+    for event, t_event, seed in (("pickup", 60.0, 900), ("none", 0.0, 501)):
+        path = tmp_path / f"{event}.tlog"
+        truth = fly(FlightSpec("steps", "calm", event, t_event, 90.0, seed), path)
+        rows.append({"inputs": "steps", "air": "calm", "event": event, "seed": seed,
+                     "duration": 90.0, "t_true": truth["event"]["time"], **replay_live(path)})
+    pickup, none = rows
+    assert pickup["final"] is not None and pickup["final"]["kind"] == CHANGE_OF_DYNAMICS
+    assert none["final"] is None and none["first"] is None
+    s = summarise(rows)[0]
+    assert (s["false"], s["no_drop"], s["pickup_as_drop"], s["pickups"]) == (0, 1, 0, 1)
+    assert all(len(line) <= 80 for line in table([s]).splitlines())
