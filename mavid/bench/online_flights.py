@@ -45,6 +45,9 @@ def live_streams(path) -> dict[str, list[tuple[np.ndarray, np.ndarray, np.ndarra
     recorders: dict[str, list[_Recorder]] = {}
 
     class Recording(LiveSession):
+        def _search_due(self) -> bool:
+            return False  # the cue alone: no offline search (it would stop the feed)
+
         def _new_state(self, name: str) -> ChannelState:
             st = super()._new_state(name)
             rec = _Recorder()

@@ -74,7 +74,7 @@ CONFIRM_EVERY = 5.0  # s between offline confirmations of online alarms
 #: Offline searches without a cue: every SEARCH_EVERY s, and at least SEARCH_SHARE of the
 #: excited time so far apart (each search costs in proportion to the buffers: over a flight
 #: the searches cost a few times the last one). The online cue is weak in slow logs (10 Hz:
-#: 40 samples in its 4 s memory; it cued 10 of 72 drops live found 12 of 48 on).
+#: 40 samples in its 4 s memory: it cued 10 of 72 bench drops, and live reported 12 of 48).
 SEARCH_EVERY = 20.0
 SEARCH_SHARE = 0.2
 #: After a detected drop the search runs again every REFINE_EVERY s for REFINE_FOR s: the
