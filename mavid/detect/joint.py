@@ -139,9 +139,11 @@ def detect_change(profiles: list[ChangeProfile], threshold: float = DEFAULT_THRE
         return Detection(False, math.nan, 0.0, threshold, by_name)
     lo = min(float(p.t[0]) for p in profiles)
     first = min(float(np.nanmin([p.t[0], p.span[0]])) for p in profiles)
-    lo -= math.ceil((lo - first) / step - 1e-9) * step  # on the candidates' grid, held ends too
     hi = max(float(np.nanmax([p.t[-1], p.span[1]])) for p in profiles)
-    grid = np.arange(lo, hi + step / 2, step)
+    # the candidates' grid from the first candidate (the same points with or without held
+    # ends: the placement window is taken from them), held starts before it
+    before = lo - step * np.arange(math.ceil((lo - first) / step - 1e-9), 0, -1)
+    grid = np.concatenate([before, np.arange(lo, hi + step / 2, step)])
     # The threshold sees each channel's candidates only; the time and its set also see the
     # ends held (contributions), else a change near the end of the data is pulled back to
     # where every channel still has candidates, its set excluding the truth (a live buffer
