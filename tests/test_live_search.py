@@ -39,3 +39,22 @@ def test_live_reads_a_pick_up_as_a_change_and_stays_silent_without_one(tmp_path)
     s = summarise(rows)[0]
     assert (s["false"], s["no_drop"], s["pickup_as_drop"], s["pickups"]) == (0, 1, 0, 1)
     assert all(len(line) <= 80 for line in table([s]).splitlines())
+
+
+def test_a_search_window_is_the_tail_of_the_channel(tmp_path):
+    """Searches in flight see the last SEARCH_WINDOW s (a bounded cost on a long flight): the
+    windowed channel is the full one's samples from `since` on."""
+    import numpy as np
+
+    from mavid.live.replay import replay
+
+    path = tmp_path / "w.tlog"
+    fly(FlightSpec("steps", "calm", "none", 0.0, 60.0, 502), path)
+    s = replay(path)
+    full, part = s.x.channel("roll"), s.x.channel("roll", since=30.0)
+    assert part.t[0] >= 30.0 and part.t[-1] == full.t[-1]
+    i = int(np.searchsorted(full.t, part.t[0]))
+    assert np.allclose(full.t[i:], part.t) and np.allclose(full.y[i:], part.y)
+    assert np.allclose(full.u[i:], part.u)
+    chans = s.channel_data(since=30.0)
+    assert all(c.t[0] >= 30.0 for c in chans.values() if hasattr(c, "t"))

@@ -271,11 +271,22 @@ class LiveExtractor:
             y = rb.series()
         return sb.series(), y
 
-    def channel(self, name: str, segment_kw: dict | None = None) -> Channel | None:
+    def channel(self, name: str, segment_kw: dict | None = None,
+                since: float | None = None) -> Channel | None:
         """The channel as `mavid analyze` would build it from the samples received so far
-        (mavid.channels.channel_from); raises ChannelError like it."""
+        (mavid.channels.channel_from), or from those at or after `since` [s]; raises
+        ChannelError like it."""
         s = self.series(name)
         if s is None:
             return None
         armed = self.buf["armed"].series() if "armed" in self.buf else None
+        if since is not None:
+            s = (_after(s[0], since), _after(s[1], since))
+            armed = None if armed is None else _after(armed, since)
         return channel_from(name, s[0], s[1], armed=armed, segment_kw=segment_kw)
+
+
+def _after(s: Series, since: float) -> Series:
+    """The samples of s at or after since [s]."""
+    keep = s.t >= since
+    return Series(s.t[keep], s.v[keep], s.source, s.vehicle_clock)

@@ -71,12 +71,12 @@ from mavid.online import NOT_IDENTIFIABLE, OnlineConfig, OnlineEstimator
 BANDWIDTH = {"roll": 4.0, "pitch": 4.0, "yaw_rate": 6.0, "altitude": 1.2, "climb_rate": 1.5,
              "vx": 1.3, "vy": 1.3, "roll_rate": 6.0, "pitch_rate": 6.0}
 CONFIRM_EVERY = 5.0  # s between offline confirmations of online alarms
-#: Offline searches without a cue: every SEARCH_EVERY s, and at least SEARCH_SHARE of the
-#: excited time so far apart (each search costs in proportion to the buffers: over a flight
-#: the searches cost a few times the last one). The online cue is weak in slow logs (10 Hz:
-#: 40 samples in its 4 s memory: it cued 10 of 72 bench drops, and live reported 12 of 48).
+#: Offline searches without a cue: every SEARCH_EVERY s (the online cue is weak in slow logs:
+#: at 10 Hz its 4 s memory holds 40 samples; it cued 10 of 72 bench drops, and live reported
+#: 12 of 48). Searches in flight look at the last SEARCH_WINDOW s (a bounded cost however
+#: long the flight: a change is seen in several windows after it); the final one at all.
 SEARCH_EVERY = 20.0
-SEARCH_SHARE = 0.2
+SEARCH_WINDOW = 120.0
 #: After a detected drop the search runs again every REFINE_EVERY s for REFINE_FOR s: the
 #: first one sees a few seconds after the change, the later ones place it on more data.
 REFINE_EVERY = 10.0
@@ -268,7 +268,7 @@ class LiveSession:
     def _search_due(self) -> bool:
         """Whether the offline search runs now: an online alarm (every CONFIRM_EVERY s at
         most), a channel's cue still warming up (WARMUP_EVERY), the periodic search
-        (SEARCH_EVERY, SEARCH_SHARE); after a detection, its refinement (REFINE_EVERY)."""
+        (SEARCH_EVERY); after a detection, its refinement (REFINE_EVERY)."""
         t = self.x.t_boot
         since = t - self._last_confirm
         if self.drop_t is not None:
@@ -277,9 +277,7 @@ class LiveSession:
         if self._pending_alarm and since >= CONFIRM_EVERY or \
                 self._warming() and since >= WARMUP_EVERY:
             return True
-        starts = [st.t_first for st in self.channels.values()
-                  if st.n_excited > 0 and st.t_first is not None]
-        return bool(starts) and since >= max(SEARCH_EVERY, SEARCH_SHARE * (t - min(starts)))
+        return since >= SEARCH_EVERY and any(st.n_excited > 0 for st in self.channels.values())
 
     def _warming(self) -> bool:
         """Some channel took excited samples but its online test has no reference yet (the
@@ -343,8 +341,12 @@ class LiveSession:
         self._pending_alarm = False
         kw = {} if self.threshold is None else {"threshold": self.threshold}
         tic = time.perf_counter()
+        since = None
+        if not final:  # the last SEARCH_WINDOW s; around a detected drop, half a window before
+            since = self.x.t_boot - SEARCH_WINDOW if self.drop_t is None else \
+                self.drop_t - 0.5 * SEARCH_WINDOW
         try:
-            chans = self.channel_data()
+            chans = self.channel_data(since=since)
             det = detect_drop(chans, **kw)
             if not det.detected:
                 return
@@ -372,17 +374,18 @@ class LiveSession:
             events[-1]["revised"] = {"t_before": old}
 
     # -- read-outs --------------------------------------------------------------------------
-    def channel_data(self, gate: bool = True) -> dict[str, object]:
+    def channel_data(self, gate: bool = True,
+                     since: float | None = None) -> dict[str, object]:
         """Every channel with enough samples as mavid.channels.Channel (built as `mavid
-        analyze` builds it, from the samples received), or the ChannelError why not. gate:
-        narrowed as analyze narrows a log's (mavid.modes.gate) by the modes and airborne time
-        seen on the link (False: the mapping alone)."""
+        analyze` builds it, from the samples received, or those at or after `since` [s]), or
+        the ChannelError why not. gate: narrowed as analyze narrows a log's (mavid.modes.gate)
+        by the modes and airborne time seen on the link (False: the mapping alone)."""
         out: dict[str, object] = {}
         for name, st in self.channels.items():
             if st.n + (st.n_gated if not gate else 0) < MIN_SAMPLES:
                 continue
             try:
-                ch = self.x.channel(name)
+                ch = self.x.channel(name, since=since)
             except ChannelError as exc:
                 out[name] = exc
                 continue
