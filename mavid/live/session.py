@@ -37,9 +37,9 @@ search over the buffered samples (mavid.drop.analyse_drop, as `mavid analyze` se
 finds it, places it and backs it with a channel's significant shift.
 The search runs on an online alarm (mavid.detect.OnlineChangeDetector, the cue), every
 WARMUP_EVERY s while a channel's cue is still learning its reference, and every SEARCH_EVERY s
-or more in any case (the cue is weak in a slow log); a detected drop is placed again on the
-data that follow (REFINE_EVERY, a "drop" event with "revised"), and the final report (and a
-reboot) searches once more on everything received.
+in any case (the cue is weak in a slow log), over the last SEARCH_WINDOW s; a detected drop is
+placed again on the data that follow (REFINE_EVERY, a "drop" event with "revised"), and the
+final report (and a reboot) searches once more on everything received.
 """
 
 from __future__ import annotations
