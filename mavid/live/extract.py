@@ -280,9 +280,8 @@ class LiveExtractor:
         if s is None:
             return None
         armed = self.buf["armed"].series() if "armed" in self.buf else None
-        if since is not None:
+        if since is not None:  # the arming state is held: all of it, for the window's start
             s = (_after(s[0], since), _after(s[1], since))
-            armed = None if armed is None else _after(armed, since)
         return channel_from(name, s[0], s[1], armed=armed, segment_kw=segment_kw)
 
 
