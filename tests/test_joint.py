@@ -280,3 +280,29 @@ def test_pooled_interval_weighs_the_model_against_the_segments_evidence():
     assert pooled_half(h, 1.0, 1) == pytest.approx(Z95 * 1.0)  # contradicted: the floor
     assert pooled_half(h, 0.0, 40) == pytest.approx(h)
     assert math.isnan(pooled_half(math.nan, 0.1, 1))
+
+
+def test_a_lone_chirps_halves_are_weighed_by_their_own_intervals():
+    # A sweep's halves hold unequal information (its slow first half says little about
+    # zeta): taken as equal, their difference implied 5-12x the model's sd here (median)
+    # and the intervals followed it; weighed, they are the model's where the halves agree.
+    from mavid.identify.intervals import halves_sd
+
+    covered = {a: 0 for a in ("T", "zeta", "k")}
+    ratio, equal = [], []
+    for seed in range(40):
+        _, t, u, y = gusts.flight(np.random.default_rng(seed), 0.0, ["chirp"], dict(TRUTH))
+        w = gusts.windows(t, u, y)
+        assert len(w) == 1
+        res, _ = identify_segments(w)
+        parts = res.interval_parts
+        assert parts["S"] == 0 and len(parts["halves"]) == 2
+        for a in covered:
+            lo, hi = getattr(res, f"{a}_ci")
+            covered[a] += lo <= TRUTH[a] <= hi
+        ratio.append([parts["half"][a] / parts["model"][a] for a in covered])
+        sd = halves_sd(parts["halves"])
+        equal.append([sd[a] * 1.96 / parts["model"][a] for a in covered])
+    assert np.all(np.median(equal, axis=0) > 3.0)  # the equal-halves evidence
+    assert np.all(np.median(ratio, axis=0) < 1.3)
+    assert all(n >= 35 for n in covered.values()), covered  # 95 % of 40: 38

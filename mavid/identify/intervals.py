@@ -21,8 +21,9 @@ here, e.g. a lone segment whose halves disagree in calm air), never narrower tha
 evidence's own 1.96 sigma either. The evidence is, with two or more segments, the wider of
 the segment jackknife's variance and the segments' scatter around the joint estimate (the
 Particle Data Group's scale factor, in units of the model variance); for a lone segment,
-its two halves fitted apart ((theta_1 - theta_2)^2 / 4, one degree of freedom: the
-jackknife of two halves); with no evidence at all, the model alone with Student t at nu0
+its two halves fitted apart, weighed by their own intervals like the segments (scale factor
+x the model's, one degree of freedom; (theta_1 - theta_2)^2 / 4, the jackknife of two equal
+halves, when a half has no interval); with no evidence at all, the model alone with Student t at nu0
 degrees of freedom (x1.31 at 5).
 """
 
@@ -98,12 +99,41 @@ def scatter_sd(est: dict[str, float], owns: list, model_sd: dict[str, float]
 
 
 def halves_sd(halves: list[tuple[float, float, float]],
-              around: tuple[float, float, float] | None = None) -> dict[str, float]:
+              around: tuple[float, float, float] | None = None,
+              owns: list | None = None, model_sd: dict[str, float] | None = None
+              ) -> dict[str, float]:
     """The standard deviation of a whole segment's estimate that its two halves' estimates
-    (T, zeta, k each) imply: |theta_1 - theta_2| / 2; with `around` (the whole segment's
-    estimate), their rms scatter about it, sqrt(((theta_1 - c)^2 + (theta_2 - c)^2) / 2):
-    the same where the estimate is the halves' mean, wider where it lies off them."""
+    (T, zeta, k each) imply.
+
+    With the halves' own fits (`owns`, Identifications) and the whole's model standard
+    deviations (`model_sd`), the halves are weighed by their own intervals, as the segments
+    are: a half that holds less information (a sweep's slow first half, a step's tail) is
+    not taken as equal to the other, whose equal-halves formula made a lone chirp's calm
+    intervals 2.5-19x its Cramer-Rao bound (mavid.bench.wind_bound). The halves' variances
+    give only their shares: they are scaled so that together they hold the whole's model
+    information (the halves are RIVC fits, whose variance in slow gusts is too small while
+    the whole's may be a filter-error fit's), and the evidence is the scale factor
+    sqrt(chi^2) (>= 1) of their scatter around `around` (else their weighted mean) times
+    the model's sd. Without them, |theta_1 - theta_2| / 2, or with `around` (the whole
+    segment's estimate) their rms scatter about it, sqrt(((theta_1 - c)^2 + (theta_2 -
+    c)^2) / 2): the same where the estimate is the halves' mean, wider where it lies off
+    them; for halves of equal information the weighed form is these, never below the
+    model's sd."""
     (a1, a2) = halves
+    if owns is not None and model_sd is not None:
+        out = {}
+        for i, a in enumerate(PARAMS):
+            v = [((getattr(r, f"{a}_ci")[1] - getattr(r, f"{a}_ci")[0]) / (2 * Z95)) ** 2
+                 for r in owns]
+            if not all(math.isfinite(x) and x > 0 for x in v) or not math.isfinite(
+                    model_sd[a]):
+                return halves_sd(halves, around)
+            info = 1 / v[0] + 1 / v[1]
+            c = around[i] if around is not None else (a1[i] / v[0] + a2[i] / v[1]) / info
+            v = [x * info * model_sd[a] ** 2 for x in v]  # 1/v1 + 1/v2 = 1/model var
+            chi2 = (a1[i] - c) ** 2 / v[0] + (a2[i] - c) ** 2 / v[1]
+            out[a] = max(1.0, math.sqrt(chi2)) * model_sd[a]
+        return out
     if around is None:
         return {a: abs(x - y) / 2 for a, x, y in zip(PARAMS, a1, a2, strict=True)}
     return {a: math.sqrt(((x - c) ** 2 + (y - c) ** 2) / 2)

@@ -12,6 +12,7 @@ import numpy as np
 
 from mavid.errors import MavidError
 from mavid.identify.channel_result import channel_result, set_intervals
+from mavid.identify.covariance import Z95
 from mavid.identify.evidence import (
     VALIDATION_MARGIN,
     SegmentEvidence,
@@ -104,24 +105,27 @@ def lone_result(own: Identification, all_ev: list[SegmentEvidence]) -> Identific
     return res
 
 
-def widen_by_halves(res: Identification, halves: list[tuple] | None) -> None:
-    """A lone segment's intervals pooled with what its two halves' estimates say. For a
+def widen_by_halves(res: Identification, halves: list[Identification] | None) -> None:
+    """A lone segment's intervals pooled with what its two halves' fits say (each weighed by
+    its own interval, mavid.identify.intervals.halves_sd). For a
     filter-error fit that is their scatter around its estimate: the halves are RIVC fits,
     and where the whole segment's filter-error estimate lies outside both, that offset is
     evidence too (bench wind seed 0 at FEM_DOF 30: altitude zeta 1.275 beside halves of
     0.94 and 1.10, truth 1.085, was trusted 17.5 % off on their spread alone)."""
     if halves is not None:
-        res.interval_parts["halves"] = [list(h) for h in halves]
+        est = [tuple(getattr(r, a) for a in PARAMS) for r in halves]
+        res.interval_parts["halves"] = [list(h) for h in est]
         fem = "filter-error" in res.noise_model
         around = tuple(getattr(res, a) for a in PARAMS) if fem else None
-        set_intervals(res, halves_sd(halves, around), 1)
+        model_sd = {a: h / Z95 for a, h in res.interval_parts["model"].items()}
+        set_intervals(res, halves_sd(est, around, halves, model_sd), 1)
 
 
 def split_half(res: Identification, w: Window, hold: str, max_delay: float | None,
-                name: str) -> list[tuple[float, float, float]] | None:
+                name: str) -> list[Identification] | None:
     """A lone segment earns trust on its own halves: each half fitted alone must agree with
     the other (within the intervals) and the model of one must predict the other. Returns
-    the halves' (T, zeta, k), None when they cannot be fitted."""
+    the halves' own fits, None when they cannot be fitted."""
     from mavid.identify import identify
 
     t, u, y = w
@@ -154,4 +158,4 @@ def split_half(res: Identification, w: Window, hold: str, max_delay: float | Non
                  f"each other (predicted at {v}; max |z| "
                  f"{max(e.z for e in evs):.1f})")
     res.validation_fit_percent = float(np.mean([e.validation_fit_percent for e in evs]))
-    return [(e.own.T, e.own.zeta, e.own.k) for e in evs]
+    return [e.own for e in evs]
