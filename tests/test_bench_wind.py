@@ -70,3 +70,21 @@ def test_one_calm_flight_end_to_end(tmp_path):
     assert rows["roll"]["side"] == "whole"
     assert rows["roll"]["T_err"] < 0.05 and rows["pitch"]["T_err"] < 0.05
     assert not list(tmp_path.iterdir())  # logs removed unless kept
+    # every fit has its Cramer-Rao bound, and in calm air the errors are of its size
+    assert "bound_error" not in res
+    for r in res["rows"]:
+        assert all(0 < r[f"{p}_bound"] < 0.2 for p in ("T", "zeta", "k"))
+    assert rows["roll"]["T_err"] < 5 * rows["roll"]["T_bound"]
+    s = summarise(res["rows"], [res["seconds"]])
+    assert 0 < s["T_bound_median_pct"] <= s["T_bound_max_pct"]
+
+
+def test_turbulence_lowers_the_information_a_flight_holds(tmp_path):
+    calm = fly(plan_flight("calm", 0, 0, 60.0), str(tmp_path))
+    gusty = fly(dict(plan_flight("calm", 0, 0, 60.0), level="moderate"), str(tmp_path))
+    assert "bound_error" not in gusty
+    b0 = {(r["channel"], r["side"]): r["k_bound"] for r in calm["rows"]}
+    b1 = {(r["channel"], r["side"]): r["k_bound"] for r in gusty["rows"]}
+    both = set(b0) & set(b1)
+    assert len(both) >= 3
+    assert all(b1[c] > 1.5 * b0[c] for c in both)

@@ -9,9 +9,11 @@ so the figures are what a user gets. A fit is compared with the flight's truth f
 whole-flight channel result where no drop happened; the drop report's pre and post fits with
 the truth before and after the release where one did.
 
-Reported per level: fits, median/max relative error of T, zeta, k; how often the 95 % intervals
-contain the truth; how many fits are trusted, and how many of those are more than 15 % off in
-T, zeta or k (the issue's targets are printed beside them).
+Reported per level: fits, median/max relative error of T, zeta, k, with the median an
+efficient unbiased estimator would reach on the same fits beside it (the Cramer-Rao bound with
+the true turbulence model, mavid.bench.wind_bound: the information the flights hold); how
+often the 95 % intervals contain the truth; how many fits are trusted, and how many of those
+are more than 15 % off in T, zeta or k (the issue's targets are printed beside them).
 """
 
 from __future__ import annotations
@@ -32,7 +34,8 @@ from rich.table import Table
 
 from mavid.console import console
 
-HELP = "SITL flights in calm..severe turbulence: errors, interval coverage, earned trust"
+HELP = ("SITL flights in calm..severe turbulence: errors beside their Cramer-Rao bound, "
+        "interval coverage, earned trust")
 LEVELS = ("calm", "light", "moderate", "severe")
 PARAMS = ("T", "zeta", "k")
 BAD = 0.15  # a fit this far off (relative, any of T, zeta, k) must not be trusted
@@ -107,6 +110,7 @@ def fly(plan: dict, directory: str) -> dict:
     """Record one planned flight, analyse it as `mavid analyze` does, and score every fit."""
     import sitl
     from mavid.analysis import analyze_log
+    from mavid.bench.wind_bound import flight_bounds
 
     tic = time.perf_counter()
     path = Path(directory) / f"{plan['level']}-{plan['index']:03d}.tlog"
@@ -120,7 +124,14 @@ def fly(plan: dict, directory: str) -> dict:
         return {"plan": plan, "rows": [], "seconds": time.perf_counter() - tic,
                 "sim_seconds": t_sim, "error": f"{type(exc).__name__}: {exc}"}
     rows = score(report, truth, plan)
+    try:
+        bounds, bound_error = flight_bounds(path, truth, TRUTH_CHANNEL), None
+    except Exception as exc:  # noqa: BLE001 - the fits stand without their bound; said below
+        bounds, bound_error = {}, f"{type(exc).__name__}: {exc}"
     for row in rows:
+        b = bounds.get((row["channel"], row["side"]))
+        for p in PARAMS:
+            row[f"{p}_bound"] = None if b is None else b[p]
         r = parts.get((row["channel"], row["side"]))
         row["interval_parts"] = None if r is None else r.interval_parts
         row["noise_model"] = None if r is None else r.noise_model
@@ -128,8 +139,11 @@ def fly(plan: dict, directory: str) -> dict:
     if not plan.get("keep"):
         path.unlink(missing_ok=True)
         sitl.truth_path(path).unlink(missing_ok=True)
-    return {"plan": plan, "rows": rows, "seconds": time.perf_counter() - tic,
-            "sim_seconds": t_sim}
+    out = {"plan": plan, "rows": rows, "seconds": time.perf_counter() - tic,
+           "sim_seconds": t_sim}
+    if bound_error:
+        out["bound_error"] = bound_error
+    return out
 
 
 def _parts(rep) -> dict:
@@ -194,11 +208,18 @@ def score(report: dict, truth: dict, plan: dict) -> list[dict]:
 
 def summarise(rows: list[dict], seconds: list[float]) -> dict:
     """Per-level figures (percent)."""
+    from mavid.bench.wind_bound import pooled_median, typical_max
+
     out: dict = {"fits": len(rows)}
     for p in PARAMS:
         e = np.array([r[f"{p}_err"] for r in rows if r[f"{p}_err"] is not None]) * 100
         out[f"{p}_median_pct"] = float(np.median(e)) if e.size else math.nan
         out[f"{p}_max_pct"] = float(np.max(e)) if e.size else math.nan
+        # the median an efficient unbiased estimator would reach on these fits (Cramer-Rao,
+        # mavid.bench.wind_bound): what the flights' information allows
+        bounds = [r.get(f"{p}_bound") for r in rows]
+        out[f"{p}_bound_median_pct"] = 100.0 * pooled_median(bounds)
+        out[f"{p}_bound_max_pct"] = 100.0 * typical_max(bounds)
         out[f"{p}_coverage_pct"] = (100.0 * float(np.mean([r[f"{p}_covered"] for r in rows]))
                                     if rows else math.nan)
     out["trusted"] = sum(r["trustworthy"] for r in rows)
@@ -262,7 +283,9 @@ def run_flights(plans: list[dict], jobs: int, directory: str) -> list[dict]:
 
 def print_tables(summ: dict, n: int, wall: float) -> None:
     out = console()
-    t = Table(title=f"Relative error [%], {n} flights per level (median / max)")
+    t = Table(title=f"Relative error [%], {n} flights per level (median / max)",
+              caption="bound: what an efficient unbiased estimator would show on the same "
+                      "fits (Cramer-Rao, true turbulence model; median / typical max)")
     t.add_column("level")
     t.add_column("fits", justify="right")
     for p in ("T", "zeta", "k"):
@@ -271,6 +294,8 @@ def print_tables(summ: dict, n: int, wall: float) -> None:
     for level, s in summ.items():
         t.add_row(level, str(s["fits"]), *(f"{s[f'{p}_{w}_pct']:.1f}" for p in PARAMS
                                             for w in ("median", "max")))
+        t.add_row("  bound", "", *(f"{s[f'{p}_bound_{w}_pct']:.1f}" for p in PARAMS
+                                   for w in ("median", "max")), style="dim")
     t.add_row("target", "", "mod 2", "mod 10", "mod 2", "mod 10", "mod 2", "mod 10",
               style="dim")
     t.add_row("", "", "sev 5", "", "sev 5", "", "sev 5", "", style="dim")
@@ -303,6 +328,8 @@ def print_tables(summ: dict, n: int, wall: float) -> None:
         miss = meets(level, s)
         if s.get("failed_flights"):
             miss.append(f"analysis raised on flight(s) {s['failed_flights']}")
+        if s.get("unbounded_flights"):
+            miss.append(f"no bound on flight(s) {s['unbounded_flights']}")
         out.print(f"{level}: " + ("meets the issue's targets" if not miss
                                   else "misses " + "; ".join(miss)), highlight=False,
                   width=80)
@@ -340,6 +367,8 @@ def run(args: argparse.Namespace) -> int:
         summ[level] = summarise([row for r in res for row in r["rows"]],
                                 [r["seconds"] for r in res])
         summ[level]["failed_flights"] = [r["plan"]["index"] for r in res if "error" in r]
+        summ[level]["unbounded_flights"] = [r["plan"]["index"] for r in res
+                                            if "bound_error" in r]
     if args.json:
         json.dump(json_safe({"flights_per_level": args.flights, "seed": args.seed,
                              "duration": args.duration, "wall_seconds": wall, "levels": summ,
