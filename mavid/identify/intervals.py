@@ -109,7 +109,7 @@ def halves_sd(halves: list[tuple[float, float, float]],
     deviations (`model_sd`), the halves are weighed by their own intervals, as the segments
     are: a half that holds less information (a sweep's slow first half, a step's tail) is
     not taken as equal to the other, whose equal-halves formula made a lone chirp's calm
-    intervals 2.5-19x its Cramer-Rao bound (mavid.bench.wind_bound). The halves' variances
+    intervals up to 19x its Cramer-Rao bound (mavid.bench.wind_bound). The halves' variances
     give only their shares: they are scaled so that together they hold the whole's model
     information (the halves are RIVC fits, whose variance in slow gusts is too small while
     the whole's may be a filter-error fit's), and the evidence is the scale factor
