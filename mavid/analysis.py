@@ -201,6 +201,7 @@ def analyze_log(path: str | Path, *, channels: list[str] | None = None, t0: floa
     t_id = time.perf_counter() - tic - t_load - t_chan
     report = AnalysisReport(str(path), log.format, log_duration(log), log, results, method,
                             {"load": t_load, "channels": t_chan, "identify": t_id})
+    report.channel_data = chans
     add_section(report, "flight", flight_section(log, chans))
     if frequency:  # the model checked against the measured frequency response (issue 16)
         from mavid.frequency.channel import attach_frequency

@@ -125,7 +125,7 @@ def fly(plan: dict, directory: str) -> dict:
                 "sim_seconds": t_sim, "error": f"{type(exc).__name__}: {exc}"}
     rows = score(report, truth, plan)
     try:
-        bounds, bound_error = flight_bounds(path, truth, TRUTH_CHANNEL), None
+        bounds, bound_error = flight_bounds(rep.channel_data, truth, TRUTH_CHANNEL), None
     except Exception as exc:  # noqa: BLE001 - the fits stand without their bound; said below
         bounds, bound_error = {}, f"{type(exc).__name__}: {exc}"
     for row in rows:

@@ -161,21 +161,18 @@ def flight_wind(truth: dict):
     return Wind(spec, w["altitude"], truth["dt"], 0)
 
 
-def flight_bounds(path, truth: dict, truth_channel: dict[str, tuple[str, float]]
+def flight_bounds(chans: dict, truth: dict, truth_channel: dict[str, tuple[str, float]]
                   ) -> dict[tuple[str, str], dict[str, float]]:
-    """(mavid channel, side) -> relative CRB sds for every channel of a recorded flight:
-    side "whole" without a drop, "pre"/"post" split at the drop time with it."""
-    from mavid.channels.extract import extract_channels
-    from mavid.logs import load
-
+    """(mavid channel, side) -> relative CRB sds for every channel of a recorded flight
+    (`chans`: its extracted channels, name -> Channel or ChannelError): side "whole"
+    without a drop, "pre"/"post" split at the drop time with it."""
     wind = flight_wind(truth)
-    chans = extract_channels(load(path), list(truth_channel))
     drop = truth["drop"]["time"]
     sides = ([("whole", "before", -math.inf, math.inf)] if drop is None else
              [("pre", "before", -math.inf, drop), ("post", "after", drop, math.inf)])
     out = {}
     for name, ch in chans.items():
-        if isinstance(ch, Exception):
+        if isinstance(ch, Exception) or name not in truth_channel:
             continue
         tname, _ = truth_channel[name]
         tc = truth["channels"][tname]
