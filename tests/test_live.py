@@ -11,7 +11,7 @@ import time
 
 import numpy as np
 import pytest
-from netutil import free_udp_port  # noqa: E402
+from netutil import free_udp_port, stop_live  # noqa: E402
 from pymavlink.dialects.v20 import ardupilotmega as mav
 from scripted import write_scripted_scenario
 
@@ -34,7 +34,7 @@ def run_live_against_sitl(tmp_path, event: bool, duration: float = 40.0, drop: f
     tlog = tmp_path / "live.tlog"
     live = subprocess.Popen(
         [sys.executable, "-m", "mavid", "live", f"udpin:127.0.0.1:{port}", "--json",
-         "--duration", f"{wall + 2.0:.1f}", "--tlog", str(tlog), *extra],
+         "--duration", f"{wall + 90.0:.1f}", "--tlog", str(tlog), *extra],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     time.sleep(1.0)  # listening before the vehicle starts
     vehicle = subprocess.Popen(
@@ -43,9 +43,12 @@ def run_live_against_sitl(tmp_path, event: bool, duration: float = 40.0, drop: f
          str(duration), "--tlog", str(tmp_path / "truth.tlog")],
         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     try:
-        out, err = live.communicate(timeout=wall + 60)  # start-up is slow on a loaded machine
+        out, err = stop_live(live, vehicle, wall + 60)
     finally:
-        vehicle.wait(timeout=30)
+        if vehicle.poll() is None:
+            vehicle.kill()
+        if live.poll() is None:
+            live.kill()
     assert live.returncode == 0, err[-2000:]
     lines = [json.loads(s) for s in out.splitlines() if s.strip()]
     truth = json.loads((tmp_path / "truth.tlog.truth.json").read_text())
@@ -70,8 +73,10 @@ def test_live_reports_the_drop_of_a_realtime_sitl(tmp_path):
     for name in ("roll", "pitch"):
         tc = truth["channels"][name]
         for side, key in (("pre", "before"), ("post", "after")):
+            fit = by[name][side]
+            assert "T" in fit, (name, side, fit)
             for p in ("T", "zeta"):
-                assert abs(by[name][side][p] / tc[key][p] - 1) < 0.08, (name, side, p)
+                assert abs(fit[p] / tc[key][p] - 1) < 0.08, (name, side, p)
         assert by[name]["significant"]
     # what was received is a readable tlog
     log = load(tlog)

@@ -417,3 +417,52 @@ def test_live_trust_rules_match_analyze():
     roll = {r["name"]: r for r in s.rows()}["roll"]
     assert roll["state"] == HOLDING and not roll["trustworthy"]
     assert roll["reason"].startswith("untrustworthy: negative damping")
+
+
+def test_stop_on_interrupt_sets_a_flag_then_raises():
+    import signal
+
+    from mavid.live.loop import StopOnInterrupt
+
+    before = signal.getsignal(signal.SIGINT)
+    with StopOnInterrupt() as ctrl_c:
+        signal.raise_signal(signal.SIGINT)
+        assert ctrl_c.stop
+        with pytest.raises(KeyboardInterrupt):
+            signal.raise_signal(signal.SIGINT)
+    assert signal.getsignal(signal.SIGINT) is before
+
+
+def test_ctrl_c_ends_live_json_with_whole_lines_and_the_final_report(tmp_path):
+    """A user's Ctrl-C (SIGINT) while a replayed flight streams in: `mavid live --json`
+    stops between polls, every stdout line is one JSON object, the last the final report."""
+    import json
+    import signal
+    import threading
+    from pathlib import Path
+
+    from linkfeed import replay
+
+    demo = Path(__file__).resolve().parents[1] / "mavid-demo" / "payload-drop.tlog"
+    port = free_udp_port()
+    live = subprocess.Popen([sys.executable, "-m", "mavid", "live", f"udpin:127.0.0.1:{port}",
+                             "--json", "--duration", "120"], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    stop = threading.Event()
+    feed = threading.Thread(target=replay, args=(str(demo), ("127.0.0.1", port), 8.0, stop))
+    try:
+        time.sleep(1.5)  # listening
+        feed.start()
+        time.sleep(4.0)
+        live.send_signal(signal.SIGINT)
+        out, err = live.communicate(timeout=60)
+    finally:
+        stop.set()
+        if feed.is_alive():
+            feed.join(timeout=10)
+        if live.poll() is None:
+            live.kill()
+    assert live.returncode == 0, err[-2000:]
+    lines = [json.loads(s) for s in out.splitlines() if s.strip()]
+    assert lines[-1]["event"] == "final" and lines[-1]["messages"] > 100
+    assert sum("event" not in x for x in lines) >= 3  # updates came while it ran

@@ -14,7 +14,7 @@ import time
 
 import numpy as np
 import pytest
-from netutil import free_tcp_port, free_udp_port
+from netutil import free_tcp_port, free_udp_port, stop_live
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mav
 from scripted import write_scripted_scenario
@@ -150,7 +150,7 @@ def test_live_follows_a_mode_change_of_a_realtime_sitl(tmp_path):
     tlog = tmp_path / "live.tlog"
     live = subprocess.Popen(
         [sys.executable, "-m", "mavid", "live", f"udpin:127.0.0.1:{udp}", "--json",
-         "--no-detect", "--duration", f"{wall + 2.0:.1f}", "--tlog", str(tlog)],
+         "--no-detect", "--duration", f"{wall + 90.0:.1f}", "--tlog", str(tlog)],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     time.sleep(1.0)  # listening before the vehicle starts
     vehicle = subprocess.Popen(
@@ -159,9 +159,10 @@ def test_live_follows_a_mode_change_of_a_realtime_sitl(tmp_path):
          str(duration)], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     try:
         acks = _fly_with_gcs(tcp, [(4.0, GUIDED), (14.0, ALT_HOLD)], until=duration)
-        out, err = live.communicate(timeout=wall + 60)
+        out, err = stop_live(live, vehicle, wall + 60)
     finally:
-        vehicle.wait(timeout=30)
+        if vehicle.poll() is None:
+            vehicle.kill()
         if live.poll() is None:
             live.kill()
     assert live.returncode == 0, err[-2000:]

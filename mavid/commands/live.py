@@ -16,6 +16,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import json
+import os
 import sys
 import time
 
@@ -98,8 +99,19 @@ class JsonSink:
         self.out = out
 
     def _line(self, obj: dict) -> None:
-        self.out.write(json.dumps(obj, allow_nan=False) + "\n")
+        text = json.dumps(obj, allow_nan=False) + "\n"
+        try:
+            fd = self.out.fileno()
+        except (AttributeError, OSError, ValueError):  # not a file: a caller's StringIO
+            self.out.write(text)
+            self.out.flush()
+            return
+        # Whole lines by os.write: a Ctrl-C during a buffered write to a full pipe lost the
+        # rest of the line (the reader got invalid JSON); os.write reports partial writes.
         self.out.flush()
+        view = memoryview(text.encode())
+        while view:
+            view = view[os.write(fd, view):]
 
     def event(self, ev: dict) -> None:
         self._line(ev)

@@ -6,14 +6,19 @@
 Never blocks for more than POLL (the links are non-blocking), so the vehicle is shown "lost"
 LOST_AFTER after its last message on every link type; state changes and link notes (what
 pymavlink would have printed) are events for the sink, never prints. Anything a library prints
-while the loop runs goes to stderr (stdout carries only the sink's JSON or table).
+while the loop runs goes to stderr (stdout carries only the sink's JSON or table). Ctrl-C
+(SIGINT) ends the loop between two polls, never inside an output line (a KeyboardInterrupt
+raised inside a write cut a --json line short: the reader got invalid JSON); a second Ctrl-C
+stops at once.
 """
 
 from __future__ import annotations
 
 import contextlib
 import math
+import signal
 import sys
+import threading
 import time
 from dataclasses import dataclass
 from typing import Protocol
@@ -91,8 +96,31 @@ def status(session, link, state: str, now: float) -> dict:
             "others": session.prov.others(), "channels": session.rows()}
 
 
+class StopOnInterrupt:
+    """While active (in the main thread), SIGINT sets `stop` instead of raising; a second
+    one raises KeyboardInterrupt."""
+
+    def __init__(self) -> None:
+        self.stop = False
+        self._prev = None
+
+    def _handle(self, signum, frame) -> None:
+        if self.stop:
+            raise KeyboardInterrupt
+        self.stop = True
+
+    def __enter__(self) -> StopOnInterrupt:
+        if threading.current_thread() is threading.main_thread():
+            self._prev = signal.signal(signal.SIGINT, self._handle)
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self._prev is not None:
+            signal.signal(signal.SIGINT, self._prev)
+
+
 def run_loop(link, session, cfg: LoopConfig, sink: Sink, tlog=None) -> None:
-    """Receive until cfg.duration (or KeyboardInterrupt), feeding session and sink."""
+    """Receive until cfg.duration or Ctrl-C, feeding session and sink."""
     from mavid.live.session import tlog_record
 
     hb = mav.MAVLink_heartbeat_message(mav.MAV_TYPE_GCS, mav.MAV_AUTOPILOT_INVALID, 0, 0,
@@ -101,9 +129,10 @@ def run_loop(link, session, cfg: LoopConfig, sink: Sink, tlog=None) -> None:
     last_hb = -math.inf
     next_refresh = t_start
     shown = "waiting"
-    with contextlib.redirect_stdout(sys.stderr):
+    with contextlib.redirect_stdout(sys.stderr), StopOnInterrupt() as ctrl_c:
         try:
-            while cfg.duration is None or time.monotonic() - t_start < cfg.duration:
+            while not ctrl_c.stop and (cfg.duration is None
+                                       or time.monotonic() - t_start < cfg.duration):
                 now = time.monotonic()
                 if now - last_hb >= HEARTBEAT_EVERY:
                     link.send(hb)
