@@ -29,9 +29,8 @@ def refdata() -> Path:
     return REFDATA
 
 
-# Modules that fly a vehicle or feed a link in real time. The README's test command runs
-# them on their own after the parallel run: beside two busy xdist workers `mavid live`'s
-# receive loop fell behind (samples lost: no drop found, too few updates).
+# Modules that fly a vehicle or feed a link in real time (`-m realtime` runs them alone, or
+# `-m 'not realtime'` skips them): they take wall-clock time whatever the CPU does.
 REALTIME = {"test_live", "test_live_link", "test_live_modes", "test_live_search",
             "test_live_vs_analyze", "test_live_world", "test_sitl_mavlink",
             "test_sitl_mavproxy", "test_sitl_mavsdk"}
