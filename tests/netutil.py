@@ -23,7 +23,6 @@ def free_tcp_port() -> int:
     return port
 
 
-
 def stop_live(live, vehicle, timeout: float) -> tuple[str, str]:
     """Let the vehicle process finish its flight (start-up is slow on a loaded machine, so
     a fixed --duration of `mavid live` could cut the flight short), reading live's output
