@@ -31,7 +31,8 @@ def refdata() -> Path:
 
 # Modules that fly a vehicle or feed a link in real time (`-m realtime` runs them alone, or
 # `-m 'not realtime'` skips them): they take wall-clock time whatever the CPU does.
-REALTIME = {"test_live", "test_live_link", "test_live_modes", "test_live_search",
+REALTIME = {"test_live", "test_live_link", "test_live_modes", "test_live_reader",
+            "test_live_search",
             "test_live_vs_analyze", "test_live_world", "test_sitl_mavlink",
             "test_sitl_mavproxy", "test_sitl_mavsdk"}
 

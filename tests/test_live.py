@@ -78,9 +78,12 @@ def test_live_reports_the_drop_of_a_realtime_sitl(tmp_path):
             for p in ("T", "zeta"):
                 assert abs(fit[p] / tc[key][p] - 1) < 0.08, (name, side, p)
         assert by[name]["significant"]
-    # what was received is a readable tlog
+    # what was received is a readable tlog, and nothing was lost while live searched and
+    # reported (before its reader thread, a report at the release left 4-7 s out)
     log = load(tlog)
-    assert len(log.messages["ATTITUDE"]) > 100
+    att = log.messages["ATTITUDE"]
+    assert len(att) > 100
+    assert np.diff(np.asarray(att["time_boot_ms"], float)).max() < 100
 
 
 def _pack(m, seq: int) -> mav.MAVLink_message:

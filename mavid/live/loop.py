@@ -3,8 +3,10 @@
     link = open_link(parse_connection(text))          # or a PollAdapter around MAVSDK
     stats = run_loop(link, session, LoopConfig(duration=60), sink)
 
-Never blocks for more than POLL (the links are non-blocking), so the vehicle is shown "lost"
-LOST_AFTER after its last message on every link type; state changes and link notes (what
+The link is read by its own thread (mavid.live.reader): a search that takes seconds no
+longer lets a socket's buffer overflow, and each message keeps its arrival time. A poll waits
+at most POLL, so the vehicle is shown "lost" LOST_AFTER after its last message on every link
+type; state changes and link notes (what
 pymavlink would have printed) are events for the sink, never prints. Anything a library prints
 while the loop runs goes to stderr (stdout carries only the sink's JSON or table). Ctrl-C
 (SIGINT) ends the loop between two polls, never inside an output line (a KeyboardInterrupt
@@ -121,6 +123,13 @@ class StopOnInterrupt:
 
 def run_loop(link, session, cfg: LoopConfig, sink: Sink, tlog=None) -> None:
     """Receive until cfg.duration or Ctrl-C, feeding session and sink."""
+    from mavid.live.reader import ThreadedLink
+
+    with ThreadedLink(link) as reader:
+        _receive(reader, session, cfg, sink, tlog)
+
+
+def _receive(link, session, cfg: LoopConfig, sink: Sink, tlog) -> None:
     from mavid.live.session import tlog_record
 
     hb = mav.MAVLink_heartbeat_message(mav.MAV_TYPE_GCS, mav.MAV_AUTOPILOT_INVALID, 0, 0,
@@ -129,6 +138,7 @@ def run_loop(link, session, cfg: LoopConfig, sink: Sink, tlog=None) -> None:
     last_hb = -math.inf
     next_refresh = t_start
     shown = "waiting"
+    overflow = 0
     with contextlib.redirect_stdout(sys.stderr), StopOnInterrupt() as ctrl_c:
         try:
             while not ctrl_c.stop and (cfg.duration is None
@@ -139,16 +149,19 @@ def run_loop(link, session, cfg: LoopConfig, sink: Sink, tlog=None) -> None:
                     last_hb = now
                 for req in session.outgoing(now):  # the vehicle's parameters and identity
                     link.send(req)
-                msgs = link.poll(POLL)
-                now = time.monotonic()
-                for msg in msgs:
+                stamped = link.poll_stamped(POLL)
+                now = time.monotonic()  # a search inside handle() must not read as silence
+                for wall, msg in stamped:
                     if tlog is not None:
                         tlog.write(tlog_record(msg))
-                    for ev in session.handle(msg, wall=now):
+                    for ev in session.handle(msg, wall=wall):
                         sink.event(ev)
-                for note in link.notes:
+                for note in link.take_notes():
                     sink.event({"event": "link", "note": note})
-                link.notes.clear()
+                if link.n_overflow > overflow:
+                    sink.event({"event": "link", "note": f"{link.n_overflow - overflow} "
+                                "messages dropped: the receive queue was full"})
+                    overflow = link.n_overflow
                 state = link_state(session, now, cfg.lost_after)
                 if state != shown:
                     ev = {"event": "link", "state": state}
