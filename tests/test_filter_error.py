@@ -119,3 +119,40 @@ def test_a_lone_filter_error_fit_off_its_halves_gets_their_scatter_around_it():
     off = halves_sd(halves, (0.80, 1.275, 3.39))  # the estimate outside both halves
     assert all(off[a] > spread[a] for a in spread)
     assert math.isclose(off["zeta"], math.hypot(0.94 - 1.275, 1.10 - 1.275) / math.sqrt(2))
+
+
+def _lone_oe(seed: int, sigma: float):
+    """A lone chirp of a seeded gust flight, its output-error fit (white noise model), and
+    the lone filter-error result (None when it is not tried or does not win)."""
+    from mavid.identify import identify
+    from mavid.identify.evidence import SegmentEvidence
+    from mavid.identify.lone import lone_filter_error
+
+    truth, t, u, y = gusts.flight(np.random.default_rng(seed), sigma, ["chirp"])
+    w = max(gusts.windows(t, u, y), key=lambda x: x[0].size)
+    own = identify(*w, method="oe")
+    e = SegmentEvidence(float(w[0][0]), float(w[0][-1]), own=own, used=True)
+    return truth, own, lone_filter_error(own, w, "zoh", None, e, [e])
+
+
+def test_a_lone_white_fit_with_a_coloured_residual_gets_the_filter_error_model():
+    """The output-error fallback (or an RIVC step that did not converge) reports white
+    noise; in gusts its residual is coloured, and the filter-error model is tried on it:
+    on 12 seeded severe lone chirps it wins on most and halves the median error of zeta
+    and k (40 seeds: T/zeta/k 9.1/25.2/23.0 -> 4.2/12.5/11.6 %). In calm air the residual
+    is white and nothing is tried."""
+    errs = {"own": [], "new": []}
+    tried = 0
+    for seed in range(12):
+        truth, own, out = _lone_oe(300 + seed, gusts.LEVELS["severe"])
+        assert own.noise_model == "white"
+        tried += out is not None
+        for key, r in (("own", own), ("new", out or own)):
+            errs[key].append([abs(getattr(r, a) / truth[a] - 1) for a in ("T", "zeta", "k")])
+    assert tried >= 10
+    own_med, new_med = np.median(errs["own"], axis=0), np.median(errs["new"], axis=0)
+    assert new_med[1] < 0.75 * own_med[1] and new_med[2] < 0.75 * own_med[2], (own_med,
+                                                                                new_med)
+    for seed in range(3):
+        _, own, out = _lone_oe(400 + seed, 0.0)
+        assert own.noise_model == "white" and out is None

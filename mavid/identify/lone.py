@@ -11,6 +11,7 @@ from dataclasses import replace
 import numpy as np
 
 from mavid.errors import MavidError
+from mavid.identify import noise
 from mavid.identify.channel_result import channel_result, set_intervals
 from mavid.identify.covariance import Z95
 from mavid.identify.evidence import (
@@ -79,8 +80,12 @@ def lone_filter_error(own: Identification, w: Window, hold: str, max_delay: floa
                        e: SegmentEvidence, all_ev: list[SegmentEvidence]
                        ) -> Identification | None:
     """The lone segment's filter-error fit when it beats its own (mavid.identify.fem_select),
-    as the channel's result (its intervals the model's; the halves may widen them)."""
-    if own.noise_model == "white" or own.method != "default":
+    as the channel's result (its intervals the model's; the halves may widen them). Also
+    tried where the own fit reports white noise but its residual is coloured: the RIVC step
+    that did not converge, or the output-error fallback (severe gusts, bench wind seed 0:
+    13 of 225 lone fits, T/zeta/k medians 34/70/67 % off)."""
+    if own.method not in ("default", "oe") or not (own.noise_model != "white"
+                                                   or _coloured(own)):
         return None
     data = [problem_of(w, hold)]
     prob = data[0][0]
@@ -89,6 +94,15 @@ def lone_filter_error(own: Identification, w: Window, hold: str, max_delay: floa
     if g is jf or not sane(g, [e], [prob]):
         return None
     return channel_result(data, g, [], [e], all_ev, [w], [0])
+
+
+def _coloured(own: Identification) -> bool:
+    """Whether own's residual over its window is significantly coloured."""
+    if own.y is None or own.y_model is None:
+        return False
+    e = np.asarray(own.y, float) - np.asarray(own.y_model, float)
+    y = np.asarray(own.y, float) - float(np.mean(own.y))
+    return bool(np.all(np.isfinite(e))) and noise.is_coloured([e], float(y @ y))
 
 
 def lone_result(own: Identification, all_ev: list[SegmentEvidence]) -> Identification:
