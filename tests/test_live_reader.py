@@ -12,7 +12,7 @@ import time
 from netutil import free_tcp_port, free_udp_port
 from pymavlink.dialects.v20 import ardupilotmega as mav
 
-from mavid.live.conn import open_link, parse_connection
+from mavid.live.conn import UDP_RCVBUF, open_link, parse_connection
 from mavid.live.reader import ThreadedLink
 
 
@@ -142,3 +142,17 @@ def test_a_failing_link_raises_in_the_callers_thread():
             assert "device gone" in str(exc)
         else:
             raise AssertionError("the reader thread's error was lost")
+
+
+def test_a_udp_link_asks_for_a_large_receive_buffer():
+    link = open_link(parse_connection(f"udpin:127.0.0.1:{free_udp_port()}"))
+    try:
+        got = link.sock.getsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF)
+    finally:
+        link.close()
+    try:
+        with open("/proc/sys/net/core/rmem_max") as f:
+            cap = int(f.read())
+    except OSError:
+        cap = 212992  # not Linux: at least what Linux gives by default
+    assert got >= min(UDP_RCVBUF, cap)

@@ -24,6 +24,7 @@ a serial device DEV[,BAUD] (/dev/ttyUSB0,57600, COM3, serial://DEV:BAUD; default
 
 from __future__ import annotations
 
+import contextlib
 import errno
 import os
 import re
@@ -40,6 +41,10 @@ DEFAULT_BAUD = 57600
 BACKOFF_MIN, BACKOFF_MAX = 0.1, 1.0  # s between reconnect attempts
 READ_MAX = 1 << 16  # bytes per read
 PEER_MEMORY = 5.0  # s a UDP peer keeps receiving our messages after its last datagram
+# Bytes of kernel receive buffer asked for a UDP socket (the kernel caps it at
+# net.core.rmem_max). The default 212992 B holds ~270 datagrams, a quarter second of a
+# 1 kHz stream: margin for a reader thread held back by a loaded machine (mavid.live.reader).
+UDP_RCVBUF = 4 << 20
 USAGE = ("use udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT, tcpin:HOST:PORT or a serial "
          "device such as /dev/ttyUSB0,57600")
 _SCHEMES = {"udp": "udpin", "udpin": "udpin", "udpout": "udpout", "tcp": "tcp", "tcpout": "tcp",
@@ -194,6 +199,8 @@ class UdpLink(Link):
     def __init__(self, spec: LinkSpec):
         super().__init__(spec)
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        with contextlib.suppress(OSError):
+            self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, UDP_RCVBUF)
         addr = _addr(spec)
         self.peers: dict[tuple, float] = {}
         try:
