@@ -4,14 +4,14 @@
     stats = run_loop(link, session, LoopConfig(duration=60), sink)
 
 The link is read by its own thread (mavid.live.reader): a search that takes seconds no
-longer lets a socket's buffer overflow, and each message keeps its arrival time. A poll waits
-at most POLL, so the vehicle is shown "lost" LOST_AFTER after its last message on every link
-type; state changes and link notes (what
-pymavlink would have printed) are events for the sink, never prints. Anything a library prints
-while the loop runs goes to stderr (stdout carries only the sink's JSON or table). Ctrl-C
-(SIGINT) ends the loop between two polls, never inside an output line (a KeyboardInterrupt
-raised inside a write cut a --json line short: the reader got invalid JSON); a second Ctrl-C
-stops at once.
+longer lets a socket's buffer overflow, and each message keeps its arrival time (in the
+session's clocks and the --tlog record). A poll waits at most POLL, so the vehicle is shown
+"lost" LOST_AFTER after its last message on every link type; state changes and link notes
+(what pymavlink would have printed) are events for the sink, never prints. Anything a
+library prints while the loop runs goes to stderr (stdout carries only the sink's JSON or
+table). Ctrl-C (SIGINT) ends the loop between two polls, never inside an output line (a
+KeyboardInterrupt raised inside a write cut a --json line short: the reader got invalid
+JSON); a second Ctrl-C stops at once.
 """
 
 from __future__ import annotations
@@ -151,9 +151,10 @@ def _receive(link, session, cfg: LoopConfig, sink: Sink, tlog) -> None:
                     link.send(req)
                 stamped = link.poll_stamped(POLL)
                 now = time.monotonic()  # a search inside handle() must not read as silence
+                epoch = time.time() - now  # monotonic -> epoch, for the tlog's stamps
                 for wall, msg in stamped:
                     if tlog is not None:
-                        tlog.write(tlog_record(msg))
+                        tlog.write(tlog_record(msg, wall + epoch))
                     for ev in session.handle(msg, wall=wall):
                         sink.event(ev)
                 for note in link.take_notes():
