@@ -35,8 +35,8 @@ SWITCH_INTERVAL = 0.001  # s: the GIL's switch interval while a reader runs
 
 
 class ThreadedLink:
-    """`inner` (anything with poll(timeout) -> messages, send(msg), close(), state, n_bad,
-    notes) read in a background thread."""
+    """`inner` (anything with poll(timeout) -> messages, send(msg), state, n_bad, notes)
+    read in a background thread; its owner closes it."""
 
     def __init__(self, inner, capacity: int = CAPACITY):
         self.inner = inner
@@ -90,9 +90,8 @@ class ThreadedLink:
                 self._ready.notify_all()
 
     def _take_inner_notes(self) -> list[str]:
-        notes = list(getattr(self.inner, "notes", ()))
-        if notes:
-            self.inner.notes.clear()
+        notes = list(self.inner.notes)
+        self.inner.notes.clear()
         return notes
 
     def poll_stamped(self, timeout: float) -> list[tuple[float, object]]:
@@ -107,10 +106,6 @@ class ThreadedLink:
             self._queue.clear()
         return out
 
-    def poll(self, timeout: float) -> list:
-        """poll_stamped without the times (the Link interface)."""
-        return [m for _, m in self.poll_stamped(timeout)]
-
     def take_notes(self) -> list[str]:
         """What the link would have printed since the last call."""
         with self._lock:
@@ -124,14 +119,10 @@ class ThreadedLink:
             self.inner.send(msg)
 
     def stop(self) -> None:
-        """Stop the reader (the inner link stays open: close() closes it)."""
+        """Stop the reader (the inner link stays open)."""
         self._stop.set()
         if self._thread.is_alive():
             self._thread.join(timeout=5.0)
         if self._switch is not None:
             sys.setswitchinterval(self._switch)
             self._switch = None
-
-    def close(self) -> None:
-        self.stop()
-        self.inner.close()
