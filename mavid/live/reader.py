@@ -11,8 +11,8 @@ datagrams) overflowed and the kernel dropped what came next. On the realtime SIT
 search at the release left 4-7 s of vehicle time missing from the buffers, and the post-drop
 fit lost the manoeuvres it needed. The thread keeps reading while the session computes.
 It needs the GIL after every recvfrom (a syscall releases it), and by default Python hands
-it back only after a 5 ms switch interval: against pure-Python work the thread then read
-about 200 datagrams/s and a 2 kHz stream lost half its messages. While the reader runs the
+it back only after a 5 ms switch interval: against pure-Python work a 2 kHz stream then
+lost 1618 of its 3000 messages. While the reader runs the
 interval is SWITCH_INTERVAL (1 ms: 3000 of 3000 at 2 kHz; it costs nothing while the
 reader waits on its socket, and a thread that computes has no one to switch to).
 Messages keep their arrival time, so the link state ("lost" after 1.5 s of silence) and the
