@@ -156,3 +156,26 @@ def test_a_lone_white_fit_with_a_coloured_residual_gets_the_filter_error_model()
     for seed in range(3):
         _, own, out = _lone_oe(400 + seed, 0.0)
         assert own.noise_model == "white" and out is None
+
+
+def test_a_filter_error_fit_from_a_diverged_start_is_restarted():
+    """A start far off (an RIVC or output-error fit that diverged: T 50x the truth) leaves
+    the filter-error fit stuck on its box or on the ridge where k / (2 T zeta) stays put;
+    the restarts from RESTART_T find the truth again (moderate gusts, lone chirps)."""
+    from mavid.identify.evidence import problem_of
+    from mavid.identify.fem_select import lone_joint
+
+    for seed in (501, 503, 505):
+        truth, t, u, y = gusts.flight(np.random.default_rng(seed), gusts.LEVELS["moderate"],
+                                      ["chirp"])
+        w = max(gusts.windows(t, u, y), key=lambda x: x[0].size)
+        prob = problem_of(w, "zoh")[0]
+        T0, z0, k0 = 50 * truth["T"], 3.1, 13 * truth["k"]
+        stuck = fe.fit_filter_error([(prob.u, prob.y)], prob.dt, T0, z0, k0, 0.0)
+        assert abs(stuck.T / truth["T"] - 1) > 0.5
+        out = choose([prob], lone_joint(prob, T0, z0, k0, 0.0), 0.3)
+        assert out.extra.get("method") == METHOD
+        T, zeta, k, _ = out.params()
+        assert T == pytest.approx(truth["T"], rel=0.15), seed
+        assert zeta == pytest.approx(truth["zeta"], rel=0.25), seed
+        assert k == pytest.approx(truth["k"], rel=0.25), seed

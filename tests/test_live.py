@@ -59,12 +59,14 @@ def test_live_reports_the_drop_of_a_realtime_sitl(tmp_path):
     lines, truth, tlog = run_live_against_sitl(tmp_path, event=True)
     updates = [x for x in lines if "event" not in x]
     # A few per second, except while the drop report is computed at the release: the loop
-    # waits for it (seconds on a loaded machine; its reader thread keeps receiving). A gap
-    # of 8 s of vehicle time is 2 s of wall time at 4x.
+    # waits for it (seconds on a loaded machine; its reader thread keeps receiving), shows
+    # the report and an update at the vehicle time it had reached, then catches up on what
+    # was queued. A gap of 8 s of vehicle time is 2 s of wall time at 4x.
     i_drop = next(i for i, x in enumerate(lines) if x.get("event") == "drop")
     ts = [(i, x["t"]) for i, x in enumerate(lines) if "event" not in x and x["t"] is not None]
+    after = [i for i, _ in ts if i > i_drop][:2]  # the update at the report, the catch-up
     gaps = [t2 - t1 for (i1, t1), (i2, t2) in zip(ts, ts[1:], strict=False)
-            if not i1 < i_drop < i2]
+            if not (i1 < i_drop < i2 or i2 in after)]
     assert len(updates) > 10 and max(gaps) < 8.0, (len(updates), max(gaps))
     tracked = {c["name"] for u in updates[-5:] for c in u["channels"] if c["state"] != "not "
                "identifiable"}

@@ -18,6 +18,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from scipy import signal
 
 from mavid.identify import noise
 from mavid.identify.filter_error import PLANT, FilterErrorFit, fit_filter_error
@@ -62,11 +63,16 @@ def choose(probs: list[Problem], jf: JointFit, dmax: float) -> JointFit:
     if jf.noise is None or any(p.hold != "zoh" for p in probs):
         return jf
     T, zeta, k, delay = jf.params()
+    data = [(p.u, p.y) for p in probs]
     try:
         with np.errstate(all="ignore"):
-            g = fit_filter_error([(p.u, p.y) for p in probs], probs[0].dt, T, zeta, k,
-                                 max(delay, 0.0), components=COMPONENTS, max_delay=dmax)
+            g = fit_filter_error(data, probs[0].dt, T, zeta, k, max(delay, 0.0),
+                                 components=COMPONENTS, max_delay=dmax)
     except (ValueError, ArithmeticError, np.linalg.LinAlgError):
+        g = None
+    if g is None or _stuck(g, T, zeta):
+        g = _restarted(data, probs[0].dt, dmax, g)
+    if g is None:
         return jf
     a_bj, a_fem = bj_aic(probs, jf), fem_aic(g)
     jf.extra["selection"] = {"aic_rivc": a_bj, "aic_filter_error": a_fem}
@@ -80,6 +86,76 @@ def choose(probs: list[Problem], jf: JointFit, dmax: float) -> JointFit:
                      disturbance={"tau_d": list(g.tau_d), "q": list(g.q)},
                      rivc=dict(zip(("T", "zeta", "k"), (T, zeta, k), strict=True)))
     return out
+
+
+#: Starts [s] of T when the fit from the RIVC estimate is stuck: each reaches e^+-3 (x20)
+#: of itself, so together they span 12 ms .. 50 s.
+RESTART_T = (0.25, 0.8, 2.5)
+RESTART_ZETA = 0.7
+STUCK_ZETA = 2.5  # a start beyond: no channel of the bench's flights came out above 1.7
+SCREEN_NFEV = 10  # evaluations of each restart before the best one is followed through
+
+
+def _stuck(g: FilterErrorFit, T0: float, zeta0: float) -> bool:
+    """Whether the fit from (T0 [s], zeta0) is to be checked against restarts: it started
+    from a zeta beyond STUCK_ZETA (an RIVC or output-error fit that diverged: a lone sweep on
+    a velocity channel in moderate gusts gave T 167 s, whose box, T e^+-3 of the start,
+    excludes the truth of 0.8 s; from 0.8 s it finds 0.82 s), or it failed or ran into its
+    box without sliding towards one dominant pole. Fits that slide there (zeta beyond
+    STUCK_ZETA: a climb rate's, T 0.03 s and zeta 8.5 from any start) are left alone: the
+    restarts found the same and cost a live drop report 1-2 s each."""
+    if not 0.02 < zeta0 < STUCK_ZETA:
+        return True
+    lt = math.log(g.T / T0) if g.T > 0 and T0 > 0 else math.inf
+    failed = (not g.success or abs(lt) > 2.9 or not 0.011 < g.zeta < 9.9 or g.cov is None
+              or not np.all(np.isfinite(g.cov)))
+    return bool(failed and not g.zeta > STUCK_ZETA)
+
+
+def _restarted(data: list, dt: float, dmax: float,
+               first: FilterErrorFit | None) -> FilterErrorFit | None:
+    """The best of the filter-error fits from RESTART_T (zeta 0.7, k of either sign by least
+    squares on the start's unit-gain response): each screened for SCREEN_NFEV evaluations
+    (a start whose gain has the wrong sign stalls near k = 0 at a clearly higher cost), the
+    best followed through; `first` stays if it is cheaper."""
+    starts = []
+    for T0 in RESTART_T:
+        k0 = _gain(data, dt, T0, RESTART_ZETA)
+        for kk in (k0, -k0):
+            try:
+                with np.errstate(all="ignore"):
+                    g = fit_filter_error(data, dt, T0, RESTART_ZETA, kk, 0.0,
+                                         components=COMPONENTS, max_delay=dmax,
+                                         max_nfev=SCREEN_NFEV)
+            except (ValueError, ArithmeticError, np.linalg.LinAlgError):
+                continue
+            if math.isfinite(g.cost):
+                starts.append((g.cost, T0, kk))
+    if not starts:
+        return first
+    _, T0, kk = min(starts)
+    try:
+        with np.errstate(all="ignore"):
+            g = fit_filter_error(data, dt, T0, RESTART_ZETA, kk, 0.0, components=COMPONENTS,
+                                 max_delay=dmax)
+    except (ValueError, ArithmeticError, np.linalg.LinAlgError):
+        return first
+    return g if first is None or not g.cost >= first.cost else first
+
+
+def _gain(data: list, dt: float, T: float, zeta: float) -> float:
+    """Least-squares gain of the responses y on the unit-gain model's response to u
+    (zero-mean, stick held), over every segment; 1 when undefined."""
+    num = den = 0.0
+    sys_ = signal.cont2discrete(([1.0], [T * T, 2 * T * zeta, 1.0]), dt, method="zoh")
+    b, a = np.ravel(sys_[0]), np.ravel(sys_[1])
+    for u, y in data:
+        s = signal.lfilter(b, a, np.asarray(u, float) - np.mean(u))
+        s -= np.mean(s)
+        num += float(s @ (np.asarray(y, float) - np.mean(y)))
+        den += float(s @ s)
+    k = num / den if den > 0 else math.nan
+    return k if math.isfinite(k) and k != 0 else 1.0
 
 
 def choice_variance(jf: JointFit) -> dict[str, float]:
