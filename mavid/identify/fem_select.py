@@ -18,12 +18,12 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy import signal
 
 from mavid.identify import noise
 from mavid.identify.filter_error import PLANT, FilterErrorFit, fit_filter_error
 from mavid.identify.joint import JointFit, criterion, nuisance_fit, residuals
 from mavid.identify.problem import Fit, Problem
+from mavid.model import response
 
 METHOD = "filter-error"
 # Disturbance components of the filter-error model (a fast, rotary-gust-like one and a slow,
@@ -147,10 +147,8 @@ def _gain(data: list, dt: float, T: float, zeta: float) -> float:
     """Least-squares gain of the responses y on the unit-gain model's response to u
     (zero-mean, stick held), over every segment; 1 when undefined."""
     num = den = 0.0
-    sys_ = signal.cont2discrete(([1.0], [T * T, 2 * T * zeta, 1.0]), dt, method="zoh")
-    b, a = np.ravel(sys_[0]), np.ravel(sys_[1])
     for u, y in data:
-        s = signal.lfilter(b, a, np.asarray(u, float) - np.mean(u))
+        s = response(T, zeta, 1.0, 0.0, 0.0, np.asarray(u, float) - np.mean(u), dt)
         s -= np.mean(s)
         num += float(s @ (np.asarray(y, float) - np.mean(y)))
         den += float(s @ s)
