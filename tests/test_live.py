@@ -58,21 +58,22 @@ def run_live_against_sitl(tmp_path, event: bool, duration: float = 40.0, drop: f
 def test_live_reports_the_drop_of_a_realtime_sitl(tmp_path):
     lines, truth, tlog = run_live_against_sitl(tmp_path, event=True)
     updates = [x for x in lines if "event" not in x]
-    # A few per second, except while the drop report is computed at the release: the loop
-    # waits for it (seconds on a loaded machine; its reader thread keeps receiving), shows
-    # the report and an update at the vehicle time it had reached, then catches up on what
-    # was queued. A gap of 8 s of vehicle time is 2 s of wall time at 4x.
-    i_drop = next(i for i, x in enumerate(lines) if x.get("event") == "drop")
-    ts = [(i, x["t"]) for i, x in enumerate(lines) if "event" not in x and x["t"] is not None]
-    after = [i for i, _ in ts if i > i_drop][:2]  # the update at the report, the catch-up
-    gaps = [t2 - t1 for (i1, t1), (i2, t2) in zip(ts, ts[1:], strict=False)
-            if not (i1 < i_drop < i2 or i2 in after)]
-    assert len(updates) > 10 and max(gaps) < 8.0, (len(updates), max(gaps))
+    # A few per second throughout: the drop report at the release is fitted in the
+    # session's worker thread (before, the loop waited for it, seconds on a loaded machine,
+    # and its updates stopped meanwhile). 4 s of vehicle time is 1 s of wall time at 4x.
+    ts = [x["t"] for x in updates if x["t"] is not None]
+    gaps = np.diff(ts)
+    print(f"\nupdates: {len(updates)}, largest gap {gaps.max():.2f} s of vehicle time")
+    assert len(updates) > 10 and gaps.max() < 4.0, (len(updates), gaps.max())
     tracked = {c["name"] for u in updates[-5:] for c in u["channels"] if c["state"] != "not "
                "identifiable"}
     assert {"roll", "pitch"} <= tracked
     drops = [x for x in lines if x.get("event") == "drop"]
-    assert drops, "the drop was not reported when it happened"
+    assert drops, "the drop was not reported"
+    i = lines.index(drops[0])
+    seen = [x["t"] for x in lines[:i] if "event" not in x and x["t"] is not None]
+    print(f"drop reported at vehicle t {seen[-1]:.1f} s (drop {truth['drop']['time']:.1f} s, "
+          f"last update {ts[-1]:.1f} s)")
     assert drops[0]["source"] == "event" and drops[0]["drop"]["source"] == "event"
     final = lines[-1]
     assert final["event"] == "final"

@@ -156,3 +156,41 @@ def test_a_udp_link_asks_for_a_large_receive_buffer():
     except OSError:
         cap = 212992  # not Linux: at least what Linux gives by default
     assert got >= min(UDP_RCVBUF, cap)
+
+
+def test_what_was_queued_when_the_loop_stops_is_still_handled():
+    """A drop report holds the loop (here 1.5 s on the first message) while the stream goes
+    on; the loop's time runs out meanwhile. Everything that arrived reaches the session
+    before the loop returns (before, the queued rest was dropped and the final report of a
+    realtime SITL flight had nothing after the drop)."""
+    from mavid.live import LiveSession
+    from mavid.live.loop import LoopConfig, run_loop
+
+    class Slow(LiveSession):
+        seen: list[int]
+
+        def handle(self, msg, wall=None):
+            if msg.get_type() == "ATTITUDE":
+                if not self.seen:
+                    _busy(1.5)
+                self.seen.append(msg.time_boot_ms)
+            return super().handle(msg, wall=wall)
+
+    class Quiet:
+        def event(self, ev: dict) -> None: ...
+
+        def update(self, status: dict) -> None: ...
+
+    port = free_udp_port()
+    link = open_link(parse_connection(f"udpin:127.0.0.1:{port}"))
+    sender = _send(port, 1000, 1000.0)
+    session = Slow(detect=False)
+    session.seen = []
+    try:
+        run_loop(link, session, LoopConfig(duration=1.0), Quiet())
+    finally:
+        sender.wait(timeout=10)
+        link.close()
+    # the stream had not ended when the loop's time was up; what came before is all there
+    assert len(session.seen) > 500
+    assert session.seen == list(range(len(session.seen)))

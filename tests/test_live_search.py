@@ -58,3 +58,52 @@ def test_a_search_window_is_the_tail_of_the_channel(tmp_path):
     assert np.allclose(full.u[i:], part.u)
     chans = s.channel_data(since=30.0)
     assert all(c.t[0] >= 30.0 for c in chans.values() if hasattr(c, "t"))
+
+
+def test_a_live_link_searches_in_the_background_and_finds_what_a_replay_finds(tmp_path):
+    """`mavid live` (LiveSession(background=True)) runs its searches in a worker thread: a
+    search takes seconds, and inside handle() it held back the link state and the messages
+    behind it. Fed as a replay is but waiting for each search (as a realtime link would, the
+    search being faster than the flight), the worker's searches report what a replay's
+    inline ones report, at the same vehicle times, and the final reports agree."""
+    import threading
+    import time
+
+    from mavid.live.replay import tlog_messages
+    from mavid.live.search import Search
+    from mavid.live.session import LiveSession
+
+    path = tmp_path / "bg.tlog"
+    fly(FlightSpec("steps", "calm", "drop", 55.42254535993637, 120.0, 1, 10.0), path)
+    inline = LiveSession(detect=True)
+    want = [(inline.x.t_boot, ev["t"], ev["drop"]["kind"])
+            for msg in tlog_messages(path)
+            for ev in inline.handle(msg, wall=msg._timestamp) if ev["event"] == "drop"]
+    assert want
+
+    threads: list[str] = []
+    run = Search.run
+
+    def spy(self):
+        threads.append(threading.current_thread().name)
+        return run(self)
+
+    Search.run = spy
+    try:
+        bg = LiveSession(detect=True, background=True)
+        got = []
+        for msg in tlog_messages(path):
+            evs = bg.handle(msg, wall=msg._timestamp)
+            deadline = time.monotonic() + 60.0
+            while bg._pending and time.monotonic() < deadline:
+                time.sleep(0.01)
+                evs += bg.tick()
+            got += [(bg.x.t_boot, ev["t"], ev["drop"]["kind"]) for ev in evs
+                    if ev["event"] == "drop"]
+        final = bg.final_report()
+    finally:
+        Search.run = run
+    assert got == want
+    assert len(threads) > 2 and all(n.startswith("mavid-search") for n in threads[:-1])
+    assert threads[-1] == threading.current_thread().name  # the final search: inline
+    assert final["drop"] == inline.final_report()["drop"]

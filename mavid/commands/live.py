@@ -197,7 +197,7 @@ def run(args: argparse.Namespace) -> int:
         raise DataError(f"--sysid must be 1..255, got {args.sysid}")
     link = _open(args)
     session = LiveSession(forgetting_time=args.forgetting_time, detect=not args.no_detect,
-                          sysid=args.sysid)
+                          sysid=args.sysid, background=True)
     tlog = None
     if args.tlog:
         try:

@@ -3,15 +3,18 @@
     link = open_link(parse_connection(text))          # or a PollAdapter around MAVSDK
     stats = run_loop(link, session, LoopConfig(duration=60), sink)
 
-The link is read by its own thread (mavid.live.reader): a search that takes seconds no
-longer lets a socket's buffer overflow, and each message keeps its arrival time (in the
-session's clocks and the --tlog record). A poll waits at most POLL, so the vehicle is shown
-"lost" LOST_AFTER after its last message on every link type; state changes and link notes
-(what pymavlink would have printed) are events for the sink, never prints. Anything a
-library prints while the loop runs goes to stderr (stdout carries only the sink's JSON or
-table). Ctrl-C (SIGINT) ends the loop between two polls, never inside an output line (a
-KeyboardInterrupt raised inside a write cut a --json line short: the reader got invalid
-JSON); a second Ctrl-C stops at once.
+The link is read by its own thread (mavid.live.reader): nothing the session computes lets a
+socket's buffer overflow, and each message keeps its arrival time (in the session's clocks
+and the --tlog record). The session's drop searches and reports run in its worker thread
+(LiveSession(background=True)); the loop takes their events every poll (session.tick), so
+updates and the link state go on while a report is fitted. A poll waits at most POLL, so the
+vehicle is shown "lost" LOST_AFTER after its last message on every link type; state changes
+and link notes (what pymavlink would have printed) are events for the sink, never prints.
+Anything a library prints while the loop runs goes to stderr (stdout carries only the sink's
+JSON or table). Ctrl-C (SIGINT) ends the loop between two polls, never inside an output line
+(a KeyboardInterrupt raised inside a write cut a --json line short: the reader got invalid
+JSON); what the reader had queued is then handled and the worker's searches awaited, so the
+final report holds everything received; a second Ctrl-C stops at once.
 """
 
 from __future__ import annotations
@@ -130,8 +133,6 @@ def run_loop(link, session, cfg: LoopConfig, sink: Sink, tlog=None) -> None:
 
 
 def _receive(link, session, cfg: LoopConfig, sink: Sink, tlog) -> None:
-    from mavid.live.session import tlog_record
-
     hb = mav.MAVLink_heartbeat_message(mav.MAV_TYPE_GCS, mav.MAV_AUTOPILOT_INVALID, 0, 0,
                                        mav.MAV_STATE_ACTIVE, 3)
     t_start = time.monotonic()
@@ -151,12 +152,9 @@ def _receive(link, session, cfg: LoopConfig, sink: Sink, tlog) -> None:
                     link.send(req)
                 stamped = link.poll_stamped(POLL)
                 now = time.monotonic()  # a search inside handle() must not read as silence
-                epoch = time.time() - now  # monotonic -> epoch, for the tlog's stamps
-                for wall, msg in stamped:
-                    if tlog is not None:
-                        tlog.write(tlog_record(msg, wall + epoch))
-                    for ev in session.handle(msg, wall=wall):
-                        sink.event(ev)
+                _feed(stamped, session, sink, tlog)
+                for ev in session.tick():  # the searches the session's worker finished
+                    sink.event(ev)
                 for note in link.take_notes():
                     sink.event({"event": "link", "note": note})
                 if link.n_overflow > overflow:
@@ -173,5 +171,22 @@ def _receive(link, session, cfg: LoopConfig, sink: Sink, tlog) -> None:
                 if now >= next_refresh:
                     next_refresh = now + cfg.refresh
                     sink.update(status(session, link, state, now))
+            # what arrived before the stop counts too (the final report is made of it)
+            _feed(link.drain(), session, sink, tlog)
+            for ev in session.settle():  # a drop report still being fitted
+                sink.event(ev)
         except KeyboardInterrupt:
             pass
+
+
+def _feed(stamped: list, session, sink: Sink, tlog) -> None:
+    """Hand (arrival wall time [s, monotonic], message) pairs to the session (and the tlog,
+    stamped in epoch seconds), its events to the sink."""
+    from mavid.live.session import tlog_record
+
+    epoch = time.time() - time.monotonic()
+    for wall, msg in stamped:
+        if tlog is not None:
+            tlog.write(tlog_record(msg, wall + epoch))
+        for ev in session.handle(msg, wall=wall):
+            sink.event(ev)

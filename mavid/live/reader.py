@@ -106,6 +106,15 @@ class ThreadedLink:
             self._queue.clear()
         return out
 
+    def drain(self) -> list[tuple[float, object]]:
+        """Stop the reader and return what it queued and nobody took, as poll_stamped does
+        (an error of the reader is not raised again: the caller is stopping)."""
+        self.stop()
+        with self._ready:
+            out = list(self._queue)
+            self._queue.clear()
+        return out
+
     def take_notes(self) -> list[str]:
         """What the link would have printed since the last call."""
         with self._lock:

@@ -39,7 +39,11 @@ The search runs on an online alarm (mavid.detect.OnlineChangeDetector, the cue),
 WARMUP_EVERY s while a channel's cue is still learning its reference, and every SEARCH_EVERY s
 in any case (the cue is weak in a slow log), over the last SEARCH_WINDOW s; a detected drop is
 placed again on the data that follow (REFINE_EVERY, a "drop" event with "revised"), and the
-final report (and a reboot) searches once more on everything received.
+final report (and a reboot) searches once more on everything received. A search (or the
+report at a logged release) takes up to seconds: with background=True (`mavid live`) it runs
+in a worker thread on a snapshot of the buffers (mavid.live.search.Search), one at a time,
+and its events come from tick() (or the next handle()) once it is done; without (a replay)
+it runs inside handle(), so a replay gives the same events at the same vehicle times.
 """
 
 from __future__ import annotations
@@ -47,6 +51,7 @@ from __future__ import annotations
 import math
 import time
 from collections import deque
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
@@ -55,12 +60,13 @@ from pymavlink.dialects.v20 import ardupilotmega as mav
 from mavid.channels import CHANNELS, RATE_CHANNELS, Channel
 from mavid.channels.spec import AXES, SPEC
 from mavid.detect import DetectorConfig, OnlineChangeDetector
-from mavid.drop import analyse_drop, detect_drop, payload_servos
+from mavid.drop import analyse_drop, payload_servos
 from mavid.errors import ChannelError
 from mavid.identify.outcome import parameter_warnings
 from mavid.live.extract import STICK_MESSAGES, LiveExtractor
 from mavid.live.provenance import FOR_VEHICLE, IGNORED, VEHICLE, Provenance, ReleaseRule
 from mavid.live.reboot import REBOOT, STALE, RebootDetector
+from mavid.live.search import Search
 from mavid.logs.tlog_write import message_record as tlog_record  # noqa: F401  (loop, tests)
 from mavid.modes.gate import Context, gate_channels
 from mavid.modes.links import Link, plausibility
@@ -81,7 +87,6 @@ SEARCH_WINDOW = 120.0
 #: first one sees a few seconds after the change, the later ones place it on more data.
 REFINE_EVERY = 10.0
 REFINE_FOR = 60.0
-REFIT_MOVE = 0.1  # s the refined time must move before the shifts are fitted again
 WARMUP_EVERY = 10.0  # s between offline searches while an excited channel's cue has no reference
 WARMUP_LIMIT = 90.0  # s of a channel's samples after which its cue alone triggers searches
 MIN_SAMPLES = 20  # samples of a channel before it goes into a drop report
@@ -115,7 +120,7 @@ class LiveSession:
 
     def __init__(self, forgetting_time: float = 20.0, detect: bool = True,
                  threshold: float | None = None, extractor: LiveExtractor | None = None,
-                 sysid: int | None = None):
+                 sysid: int | None = None, background: bool = False):
         self.forgetting_time = forgetting_time
         self.detect = detect
         self.threshold = threshold
@@ -135,9 +140,15 @@ class LiveSession:
         self.modes = ModeTracker()  # fed with the chosen vehicle's messages only
         self._asked: list[float] = []  # wall times [s] of the identity requests
         self._version = False  # the vehicle's AUTOPILOT_VERSION arrived
+        # background: searches and drop reports run in a worker thread (a live link; see
+        # Search), else inside handle() (a replay: the same events at the same vehicle time)
+        self._pool = ThreadPoolExecutor(1, "mavid-search") if background else None
+        self._pending: deque[tuple[Search, Future]] = deque()
+        self._boot = 0  # boot generation: a search of an earlier boot is dropped
         self._new_boot()
 
     def _new_boot(self) -> None:
+        self._boot += 1
         self.x.reset()
         self.modes.reset()
         self.channels: dict[str, ChannelState] = {}
@@ -201,7 +212,7 @@ class LiveSession:
             return []
         wall = time.monotonic() if wall is None else wall
         self.n_messages += 1
-        events: list[dict] = []
+        events = self.tick() if self._pending else []
         verdict = self.prov.classify(msg)
         if not self.prov.chosen:
             # before the vehicle's first HEARTBEAT nobody is known to be the vehicle: keep the
@@ -236,7 +247,7 @@ class LiveSession:
                 self.n_stale += 1
                 return
             if clock == REBOOT:
-                events.append(self._reboot(tb * 1e-3))
+                self._reboot(tb * 1e-3, events)
             if tb is not None and not tb * 1e-3 <= self.x.t_boot:
                 self.x.t_boot = tb * 1e-3
         if verdict == VEHICLE:
@@ -269,6 +280,8 @@ class LiveSession:
         """Whether the offline search runs now: an online alarm (every CONFIRM_EVERY s at
         most), a channel's cue still warming up (WARMUP_EVERY), the periodic search
         (SEARCH_EVERY); after a detection, its refinement (REFINE_EVERY)."""
+        if self._pending:  # one search at a time
+            return False
         t = self.x.t_boot
         since = t - self._last_confirm
         if self.drop_t is not None:
@@ -310,10 +323,11 @@ class LiveSession:
         st.link = lk
         return st
 
-    def _reboot(self, t_new: float) -> dict:
+    def _reboot(self, t_new: float, events: list[dict]) -> None:
         """The vehicle rebooted: keep its drop report, restart estimators and buffers."""
         self.n_reboots += 1
         t_old = self.x.t_boot
+        self._settle(events)
         if self.detect and self.drop_source != "event":
             self._confirm([], final=True)  # the old boot's last search, on all its data
         if self.drop_t is not None:
@@ -323,55 +337,93 @@ class LiveSession:
               "compid": self.prov.compid, "t_before": t_old if math.isfinite(t_old) else None,
               "t_after": t_new}
         self.reboot_events.append(ev)
-        return ev
+        events.append(ev)
 
     def _set_drop(self, t: float, source: str, detail: str, events: list[dict]) -> None:
         self.drop_t, self.drop_source, self.drop_detail = t, source, detail
+        if source == "event" and self._pool is not None:  # its report: fitted in the worker
+            job = Search(self._boot, self.channel_data(), {}, old=t, at=self.x.t_boot,
+                         t_event=t)
+            self._pending.append((job, self._pool.submit(job.run)))
+            return
         events.append({"event": "drop", "t": t, "source": source, "detail": detail,
                        "drop": self.report()})
 
     def _confirm(self, events: list[dict], final: bool = False) -> None:
         """Search the buffers offline as `mavid analyze` searches a log (mavid.drop: the change
         detected, placed, and backed by a channel's significant shift) and accept what it
-        finds. A change detected but not yet backed (too little after it) is searched again
-        CONFIRM_EVERY s later. Once found, it is placed again on the data since (a "drop"
-        event with "revised" when the time moved; the shifts are fitted again when it moved
-        by more than REFIT_MOVE s, and at the end)."""
+        finds (Search, _finish); in the worker when the session has one and this is not the
+        last search (final: on everything, at a reboot or the end)."""
+        tic = time.perf_counter()
         self._last_confirm = self.x.t_boot
         self._pending_alarm = False
-        kw = {} if self.threshold is None else {"threshold": self.threshold}
-        tic = time.perf_counter()
         since = None
         if not final:  # the last SEARCH_WINDOW s; around a detected drop, half a window before
             since = self.x.t_boot - SEARCH_WINDOW if self.drop_t is None else \
                 self.drop_t - 0.5 * SEARCH_WINDOW
-        try:
-            chans = self.channel_data(since=since)
-            det = detect_drop(chans, **kw)
-            if not det.detected:
-                return
-            old = self.drop_t
-            if old is not None and not final and self._detected is not None and \
-                    abs(det.t - old) <= REFIT_MOVE:
-                return
-            a = analyse_drop(None, chans, detection=det, **kw)
-        finally:
-            self.n_searches += 1
-            self.search_seconds += time.perf_counter() - tic
+        skip = self.drop_t if self.drop_t is not None and not final and \
+            self._detected is not None else None
+        job = Search(self._boot, self.channel_data(since=since),
+                     {} if self.threshold is None else {"threshold": self.threshold},
+                     old=self.drop_t, at=self.x.t_boot, skip_near=skip)
+        job.seconds = time.perf_counter() - tic
+        if self._pool is None or final:
+            self._finish(job, job.run(), events)
+        else:
+            self._pending.append((job, self._pool.submit(job.run)))
+
+    def _finish(self, job: Search, result: tuple, events: list[dict]) -> None:
+        """Accept a finished search. A change detected but not yet backed (too little after
+        it) is searched again CONFIRM_EVERY s later. Once found, it is placed again on the data
+        since (a "drop" event with "revised" when the time moved; the shifts are fitted again
+        when it moved by more than REFIT_MOVE s, and at the end). A search of an earlier boot,
+        or one overtaken by a logged release, is dropped."""
+        kind, a = result
+        if job.t_event is not None:  # the report at a logged release
+            if job.boot == self._boot:
+                events.append({"event": "drop", "t": job.t_event, "source": self.drop_source,
+                               "detail": self.drop_detail, "drop": self._report_of(a)})
+            return
+        self.n_searches += 1
+        self.search_seconds += job.seconds
+        if job.boot != self._boot or self.drop_t != job.old or kind != "analysed":
+            return
+        old = job.old
         if a is None or a.source != "detected":
             if old is None:  # detected, not yet backed: again soon, for REFINE_FOR s
                 if math.isnan(self._unbacked_since):
-                    self._unbacked_since = self.x.t_boot
-                self._pending_alarm = self.x.t_boot - self._unbacked_since <= REFINE_FOR
+                    self._unbacked_since = job.at
+                self._pending_alarm |= job.at - self._unbacked_since <= REFINE_FOR
             return
         self._detected = a
         if old is None:
-            self._t_detected = self.x.t_boot
+            self._t_detected = job.at
         elif self.drop_source != "detected" or abs(a.t - old) <= 1e-6:
             return
         self._set_drop(a.t, "detected", a.detail, events)
         if old is not None:
             events[-1]["revised"] = {"t_before": old}
+
+    def tick(self) -> list[dict]:
+        """Events of the worker's searches that have finished (the live loop calls it every
+        poll; handle() does too)."""
+        events: list[dict] = []
+        while self._pending and self._pending[0][1].done():
+            job, fut = self._pending.popleft()
+            self._finish(job, fut.result(), events)
+        return events
+
+    def settle(self) -> list[dict]:
+        """Wait for the worker's searches; their events (the live loop's last ones)."""
+        events: list[dict] = []
+        self._settle(events)
+        return events
+
+    def _settle(self, events: list[dict]) -> None:
+        """Wait for the worker's searches and accept them (before a final search)."""
+        while self._pending:
+            job, fut = self._pending.popleft()
+            self._finish(job, fut.result(), events)
 
     # -- read-outs --------------------------------------------------------------------------
     def channel_data(self, gate: bool = True,
@@ -461,6 +513,10 @@ class LiveSession:
             a = self._detected  # the latest search's analysis (final: on everything received)
         else:
             a = analyse_drop(None, self.channel_data(), t_drop=self.drop_t)
+        return self._report_of(a, final)
+
+    def _report_of(self, a, final: bool = False) -> dict | None:
+        """The drop report of analysis a (mavid.drop.DropAnalysis or None)."""
         if a is None:
             return None
         d = a.to_dict()
@@ -474,6 +530,10 @@ class LiveSession:
         """Everything at the end: estimates, drop reports (one per boot with a drop). Without
         a logged release the offline search runs once more on everything received (what
         `mavid analyze` of the link's tlog would search)."""
+        self._settle([])
+        if self._pool is not None:  # later searches (more messages) run in handle()
+            self._pool.shutdown()
+            self._pool = None
         if self.detect and not self._searched_final and self.drop_source != "event":
             self._searched_final = True
             self._confirm([], final=True)
