@@ -172,6 +172,15 @@ def test_negative_seed(capsys, argv, tmp_path):
     one_line_error(capsys, [*argv, "--seed", "-1"], "--seed -1", ">= 0")
 
 
+@pytest.mark.parametrize(("argv", "needle"), [
+    (["bench", "gusts", "--inputs", "step,sine"], "--inputs"),
+    (["bench", "gusts", "--rate", "0"], "--rate"),
+    (["bench", "gusts", "--T", "0.8,0.2"], "--T"),
+    (["bench", "gusts", "--delay", "0.1"], "--delay")])
+def test_bench_gusts_variation_errors(capsys, argv, needle):
+    one_line_error(capsys, argv, needle)
+
+
 @pytest.mark.parametrize("argv", [["bench", "detect", "--flights", "0"],
                                   ["bench", "detect", "--jobs", "0"],
                                   ["bench", "detect_probe", "--flights", "0"],
