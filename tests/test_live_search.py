@@ -107,3 +107,38 @@ def test_a_live_link_searches_in_the_background_and_finds_what_a_replay_finds(tm
     assert len(threads) > 2 and all(n.startswith("mavid-search") for n in threads[:-1])
     assert threads[-1] == threading.current_thread().name  # the final search: inline
     assert final["drop"] == inline.final_report()["drop"]
+
+
+def test_a_search_that_raises_in_the_worker_is_an_event_and_live_goes_on(tmp_path,
+                                                                          monkeypatch):
+    """A live link must not die of one failed search: the error is an event, counted in
+    the final report, and later searches run."""
+    import time
+
+    from mavid.live import search
+    from mavid.live.replay import tlog_messages
+    from mavid.live.session import LiveSession
+
+    path = tmp_path / "e.tlog"
+    fly(FlightSpec("steps", "calm", "none", 0.0, 60.0, 503, 10.0), path)
+    calls = []
+
+    def broken(chans, **kw):
+        calls.append(len(chans))
+        raise ArithmeticError("a search that broke")
+
+    monkeypatch.setattr(search, "detect_drop", broken)
+    s = LiveSession(detect=True, background=True)
+    errors = []
+    for msg in tlog_messages(path):
+        evs = s.handle(msg, wall=msg._timestamp)
+        while s._pending:
+            time.sleep(0.01)
+            evs += s.tick()
+        errors += [e for e in evs if e["event"] == "search_error"]
+    assert len(errors) >= 2 and len(calls) >= 2
+    assert all("ArithmeticError: a search that broke" == e["error"] for e in errors)
+    monkeypatch.undo()
+    final = s.final_report()
+    assert final["searches"]["errors"] == [e["error"] for e in errors]
+    assert final["drop"] is None and final["searches"]["n"] == len(calls) + 1

@@ -151,6 +151,9 @@ class TableSink:
             self.con.print(f"[bold]vehicle {ev['sysid']}/{ev['compid']} rebooted[/bold] "
                            f"(clock {_fmt(ev['t_before'], '.1f')} s -> {ev['t_after']:.1f} s): "
                            "estimates restart")
+        elif kind == "search_error":
+            self.con.print(f"drop search at {ev['t']:.1f} s failed ({ev['error']}); the "
+                           "next one runs as due")
         elif kind == "link" and "state" in ev:
             self.con.print(f"link {ev['state']}" + (f" ({ev['silent_s']:.1f} s silent)"
                                                      if "silent_s" in ev else ""))

@@ -135,6 +135,7 @@ class LiveSession:
         self.n_stale = 0  # vehicle frames from before its current time line (skipped)
         self.n_searches = 0  # offline drop searches run, and their CPU time [s]
         self.search_seconds = 0.0
+        self.search_errors: list[str] = []  # what the worker's searches raised
         self.last_vehicle_wall: float | None = None  # wall time [s] of its last message
         self._prelock: deque = deque(maxlen=PRELOCK)
         self.modes = ModeTracker()  # fed with the chosen vehicle's messages only
@@ -409,8 +410,7 @@ class LiveSession:
         poll; handle() does too)."""
         events: list[dict] = []
         while self._pending and self._pending[0][1].done():
-            job, fut = self._pending.popleft()
-            self._finish(job, fut.result(), events)
+            self._take(*self._pending.popleft(), events)
         return events
 
     def settle(self) -> list[dict]:
@@ -422,8 +422,20 @@ class LiveSession:
     def _settle(self, events: list[dict]) -> None:
         """Wait for the worker's searches and accept them (before a final search)."""
         while self._pending:
-            job, fut = self._pending.popleft()
-            self._finish(job, fut.result(), events)
+            self._take(*self._pending.popleft(), events)
+
+    def _take(self, job: Search, fut: Future, events: list[dict]) -> None:
+        """Accept the worker's result; a search that raised is a "search_error" event (a
+        live link goes on; a replay's inline search raises as before)."""
+        try:
+            result = fut.result()
+        except Exception as exc:  # noqa: BLE001 - shown and counted, the link goes on
+            self.n_searches += 1
+            self.search_errors.append(f"{type(exc).__name__}: {exc}")
+            events.append({"event": "search_error", "t": job.at,
+                           "error": self.search_errors[-1]})
+            return
+        self._finish(job, result, events)
 
     # -- read-outs --------------------------------------------------------------------------
     def channel_data(self, gate: bool = True,
@@ -545,6 +557,7 @@ class LiveSession:
                 "flight": self.flight(), "modes": self.modes.timeline().to_dict(),
                 "reboots": self.n_reboots, "reboot_events": self.reboot_events,
                 "stale_frames": self.n_stale, "others": self.prov.others(),
-                "searches": {"n": self.n_searches, "seconds": self.search_seconds},
+                "searches": {"n": self.n_searches, "seconds": self.search_seconds,
+                             "errors": self.search_errors},
                 "channels": self.rows(), "drop": reports[-1] if reports else None,
                 "drops": reports}
