@@ -95,7 +95,7 @@ def test_a_live_link_searches_in_the_background_and_finds_what_a_replay_finds(tm
         for msg in tlog_messages(path):
             evs = bg.handle(msg, wall=msg._timestamp)
             deadline = time.monotonic() + 60.0
-            while bg._pending and time.monotonic() < deadline:
+            while bg.worker.busy and time.monotonic() < deadline:
                 time.sleep(0.01)
                 evs += bg.tick()
             got += [(bg.x.t_boot, ev["t"], ev["drop"]["kind"]) for ev in evs
@@ -132,7 +132,7 @@ def test_a_search_that_raises_in_the_worker_is_an_event_and_live_goes_on(tmp_pat
     errors = []
     for msg in tlog_messages(path):
         evs = s.handle(msg, wall=msg._timestamp)
-        while s._pending:
+        while s.worker.busy:
             time.sleep(0.01)
             evs += s.tick()
         errors += [e for e in evs if e["event"] == "search_error"]

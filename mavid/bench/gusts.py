@@ -27,6 +27,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 from rich.table import Table
+from scipy.signal import lfilter
 
 from mavid.console import console as make_console
 from mavid.errors import MavidError
@@ -115,16 +116,10 @@ def _pulses(rng: np.random.Generator, kind: str, T: float, dt: float) -> np.ndar
     if kind != "random":
         raise ValueError(f"unknown input {kind!r}")
     n = int(12 / dt)
-    f = _lowpass(rng.standard_normal(n), math.exp(-dt / max(0.5 * T, 0.15)))
+    a_lp = math.exp(-dt / max(0.5 * T, 0.15))  # a low-pass from rest
+    f = lfilter([1 - a_lp], [1, -a_lp], rng.standard_normal(n))
     ramp = np.clip(np.minimum(np.arange(n), n - np.arange(n)) * dt, 0, 1)
     return np.clip(0.6 * a * f / (np.std(f) + 1e-12) * ramp, -1, 1)
-
-
-def _lowpass(x: np.ndarray, a: float) -> np.ndarray:
-    """y_i = a y_(i-1) + (1 - a) x_i from rest."""
-    from scipy.signal import lfilter
-
-    return lfilter([1 - a], [1, -a], x)
 
 
 def disturbance(rng: np.random.Generator, n: int, sigma: float, dt: float = DT,
@@ -137,9 +132,7 @@ def disturbance(rng: np.random.Generator, n: int, sigma: float, dt: float = DT,
     d[0] = sigma * rng.standard_normal()
     for i in range(1, n):
         d[i] = a * d[i - 1] + w[i]
-    if order == 2:  # the same pole once more, rescaled to sigma
-        from scipy.signal import lfilter
-
+    if order == 2:  # the same pole once more, from the process's start, rescaled to sigma
         d = lfilter([1 - a], [1, -a], d, zi=[a * d[0]])[0]
         d *= sigma / (float(np.std(d)) + 1e-300)
     return d

@@ -5,6 +5,8 @@ a worker thread (mavid.live.session: LiveSession(background=True), as `mavid liv
 from __future__ import annotations
 
 import time
+from collections import deque
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 
 from mavid.drop import analyse_drop, detect_drop
@@ -43,3 +45,42 @@ class Search:
             return "analysed", analyse_drop(None, self.chans, detection=det, **self.kw)
         finally:
             self.seconds += time.perf_counter() - tic
+
+
+class Worker:
+    """Searches one at a time: in a worker thread (background) or, without one, by the
+    caller at once (job.run())."""
+
+    def __init__(self, background: bool):
+        self._pool = ThreadPoolExecutor(1, "mavid-search") if background else None
+        self._pending: deque[tuple[Search, Future]] = deque()
+
+    @property
+    def background(self) -> bool:
+        return self._pool is not None
+
+    @property
+    def busy(self) -> bool:
+        return bool(self._pending)
+
+    def submit(self, job: Search) -> None:
+        assert self._pool is not None
+        self._pending.append((job, self._pool.submit(job.run)))
+
+    def finished(self, wait: bool = False) -> list[tuple[Search, tuple | Exception]]:
+        """The jobs done so far (wait: all of them) with their results, or what they
+        raised, in the order they were submitted."""
+        out: list[tuple[Search, tuple | Exception]] = []
+        while self._pending and (wait or self._pending[0][1].done()):
+            job, fut = self._pending.popleft()
+            try:
+                out.append((job, fut.result()))
+            except Exception as exc:  # noqa: BLE001 - the caller reports it
+                out.append((job, exc))
+        return out
+
+    def close(self) -> None:
+        """No more background work (later jobs run in the caller)."""
+        if self._pool is not None:
+            self._pool.shutdown()
+            self._pool = None

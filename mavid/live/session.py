@@ -51,10 +51,8 @@ from __future__ import annotations
 import math
 import time
 from collections import deque
-from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 
-import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mav
 
 from mavid.channels import CHANNELS, RATE_CHANNELS, Channel
@@ -62,16 +60,16 @@ from mavid.channels.spec import AXES, SPEC
 from mavid.detect import DetectorConfig, OnlineChangeDetector
 from mavid.drop import analyse_drop, payload_servos
 from mavid.errors import ChannelError
-from mavid.identify.outcome import parameter_warnings
 from mavid.live.extract import STICK_MESSAGES, LiveExtractor
 from mavid.live.provenance import FOR_VEHICLE, IGNORED, VEHICLE, Provenance, ReleaseRule
 from mavid.live.reboot import REBOOT, STALE, RebootDetector
-from mavid.live.search import Search
+from mavid.live.rows import channel_row
+from mavid.live.search import Search, Worker
 from mavid.logs.tlog_write import message_record as tlog_record  # noqa: F401  (loop, tests)
 from mavid.modes.gate import Context, gate_channels
-from mavid.modes.links import Link, plausibility
+from mavid.modes.links import Link
 from mavid.modes.live import ModeTracker
-from mavid.online import NOT_IDENTIFIABLE, OnlineConfig, OnlineEstimator
+from mavid.online import OnlineConfig, OnlineEstimator
 
 #: SVF bandwidth [rad/s] per channel (near 1/T of a small multicopter).
 BANDWIDTH = {"roll": 4.0, "pitch": 4.0, "yaw_rate": 6.0, "altitude": 1.2, "climb_rate": 1.5,
@@ -143,8 +141,7 @@ class LiveSession:
         self._version = False  # the vehicle's AUTOPILOT_VERSION arrived
         # background: searches and drop reports run in a worker thread (a live link; see
         # Search), else inside handle() (a replay: the same events at the same vehicle time)
-        self._pool = ThreadPoolExecutor(1, "mavid-search") if background else None
-        self._pending: deque[tuple[Search, Future]] = deque()
+        self.worker = Worker(background)
         self._boot = 0  # boot generation: a search of an earlier boot is dropped
         self._new_boot()
 
@@ -213,7 +210,7 @@ class LiveSession:
             return []
         wall = time.monotonic() if wall is None else wall
         self.n_messages += 1
-        events = self.tick() if self._pending else []
+        events = self.tick() if self.worker.busy else []
         verdict = self.prov.classify(msg)
         if not self.prov.chosen:
             # before the vehicle's first HEARTBEAT nobody is known to be the vehicle: keep the
@@ -281,7 +278,7 @@ class LiveSession:
         """Whether the offline search runs now: an online alarm (every CONFIRM_EVERY s at
         most), a channel's cue still warming up (WARMUP_EVERY), the periodic search
         (SEARCH_EVERY); after a detection, its refinement (REFINE_EVERY)."""
-        if self._pending:  # one search at a time
+        if self.worker.busy:  # one search at a time
             return False
         t = self.x.t_boot
         since = t - self._last_confirm
@@ -328,7 +325,7 @@ class LiveSession:
         """The vehicle rebooted: keep its drop report, restart estimators and buffers."""
         self.n_reboots += 1
         t_old = self.x.t_boot
-        self._settle(events)
+        events += self.settle()
         if self.detect and self.drop_source != "event":
             self._confirm([], final=True)  # the old boot's last search, on all its data
         if self.drop_t is not None:
@@ -342,10 +339,9 @@ class LiveSession:
 
     def _set_drop(self, t: float, source: str, detail: str, events: list[dict]) -> None:
         self.drop_t, self.drop_source, self.drop_detail = t, source, detail
-        if source == "event" and self._pool is not None:  # its report: fitted in the worker
-            job = Search(self._boot, self.channel_data(), {}, old=t, at=self.x.t_boot,
-                         t_event=t)
-            self._pending.append((job, self._pool.submit(job.run)))
+        if source == "event" and self.worker.background:  # its report: fitted in the worker
+            self.worker.submit(Search(self._boot, self.channel_data(), {}, old=t,
+                                      at=self.x.t_boot, t_event=t))
             return
         events.append({"event": "drop", "t": t, "source": source, "detail": detail,
                        "drop": self.report()})
@@ -368,10 +364,10 @@ class LiveSession:
                      {} if self.threshold is None else {"threshold": self.threshold},
                      old=self.drop_t, at=self.x.t_boot, skip_near=skip)
         job.seconds = time.perf_counter() - tic
-        if self._pool is None or final:
-            self._finish(job, job.run(), events)
+        if self.worker.background and not final:
+            self.worker.submit(job)
         else:
-            self._pending.append((job, self._pool.submit(job.run)))
+            self._finish(job, job.run(), events)
 
     def _finish(self, job: Search, result: tuple, events: list[dict]) -> None:
         """Accept a finished search. A change detected but not yet backed (too little after
@@ -408,34 +404,26 @@ class LiveSession:
     def tick(self) -> list[dict]:
         """Events of the worker's searches that have finished (the live loop calls it every
         poll; handle() does too)."""
-        events: list[dict] = []
-        while self._pending and self._pending[0][1].done():
-            self._take(*self._pending.popleft(), events)
-        return events
+        return self._accept(self.worker.finished())
 
     def settle(self) -> list[dict]:
-        """Wait for the worker's searches; their events (the live loop's last ones)."""
+        """Wait for the worker's searches; their events (before a final search, and the
+        live loop's last ones)."""
+        return self._accept(self.worker.finished(wait=True))
+
+    def _accept(self, done: list) -> list[dict]:
+        """Events of finished (job, result) pairs; a search that raised is a "search_error"
+        event (a live link goes on; a replay's inline search raises as before)."""
         events: list[dict] = []
-        self._settle(events)
-        return events
-
-    def _settle(self, events: list[dict]) -> None:
-        """Wait for the worker's searches and accept them (before a final search)."""
-        while self._pending:
-            self._take(*self._pending.popleft(), events)
-
-    def _take(self, job: Search, fut: Future, events: list[dict]) -> None:
-        """Accept the worker's result; a search that raised is a "search_error" event (a
-        live link goes on; a replay's inline search raises as before)."""
-        try:
-            result = fut.result()
-        except Exception as exc:  # noqa: BLE001 - shown and counted, the link goes on
-            self.n_searches += 1
-            self.search_errors.append(f"{type(exc).__name__}: {exc}")
+        for job, result in done:
+            if not isinstance(result, Exception):
+                self._finish(job, result, events)
+                continue
+            self.n_searches += job.t_event is None
+            self.search_errors.append(f"{type(result).__name__}: {result}")
             events.append({"event": "search_error", "t": job.at,
                            "error": self.search_errors[-1]})
-            return
-        self._finish(job, result, events)
+        return events
 
     # -- read-outs --------------------------------------------------------------------------
     def channel_data(self, gate: bool = True,
@@ -482,40 +470,9 @@ class LiveSession:
             st = self.channels.get(name)
             if st is None:
                 continue
-            out.append(self._row(name, st))
+            out.append(channel_row(st, self.x.stick_source(SPEC[name][0]),
+                                   st.link or self.modes.link(name)))
         return out
-
-    def _row(self, name: str, st: ChannelState) -> dict:
-        e = st.est.estimate()
-        d = e.to_dict()
-        d.update(name=name, samples=st.n, stick=self.x.stick_source(SPEC[name][0]),
-                 t=e.t if math.isfinite(e.t) else None)  # None: gated from its first sample
-        dt = float(np.median(np.diff(st.t_last))) if st.t_last and len(st.t_last) > 1 \
-            else math.nan
-        d["warnings"] = warns = [] if e.state == NOT_IDENTIFIABLE else [
-            w for w, bad, _ in parameter_warnings(e.T, e.zeta, e.k, e.T_ci, e.zeta_ci, e.k_ci,
-                                                  dt)
-            if bad]
-        lk = st.link or self.modes.link(name)
-        d.update(mode=lk.mode, link=lk.kind, expected_k=lk.expected_k,
-                 expected_k_basis=lk.basis or None, gated=st.n_gated)
-        if e.state != NOT_IDENTIFIABLE and (why := plausibility(e.k, lk.expected_k, lk)):
-            warns.append(why)
-        d["trustworthy"] = e.state != NOT_IDENTIFIABLE and not warns
-        if st.link is None and not lk.is_link:
-            d["reason"] = f"not a second-order link of its stick: {lk.reason}"
-        elif warns:
-            d["reason"] = "untrustworthy: " + "; ".join(warns)
-        elif e.state == NOT_IDENTIFIABLE:
-            d["reason"] = f"{d['stick'] or 'no stick'}: {d['reason']}"
-            if e.n_eff < st.est.cfg.min_info:
-                d["reason"] += (f" ({st.n_excited} of {st.n} samples excited, {e.n_eff:.0f} in "
-                                f"memory, {st.est.cfg.min_info:.0f} needed)")
-        if st.n_gated and not warns and not (st.link is None and not lk.is_link):
-            d["reason"] = ((d["reason"] + "; ") if d.get("reason") else "") + (
-                f"{st.n_gated} samples left out (on the ground, a takeoff, or a mode where the "
-                "stick is not its link)")
-        return d
 
     def report(self, final: bool = False) -> dict | None:
         """The drop report now (None before any drop); post values use what has arrived."""
@@ -542,10 +499,8 @@ class LiveSession:
         """Everything at the end: estimates, drop reports (one per boot with a drop). Without
         a logged release the offline search runs once more on everything received (what
         `mavid analyze` of the link's tlog would search)."""
-        self._settle([])
-        if self._pool is not None:  # later searches (more messages) run in handle()
-            self._pool.shutdown()
-            self._pool = None
+        self.settle()
+        self.worker.close()  # later searches (more messages) run in handle()
         if self.detect and not self._searched_final and self.drop_source != "event":
             self._searched_final = True
             self._confirm([], final=True)
